@@ -1,0 +1,28 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'fivebar_driver'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('../../config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='fivebar developers',
+    maintainer_email='dev@fivebar.invalid',
+    description='five-bar robot driver and simulated interferometer',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'driver = fivebar_driver.driver_node:main',
+            'interferometer = fivebar_driver.interferometer_node:main',
+        ],
+    },
+)

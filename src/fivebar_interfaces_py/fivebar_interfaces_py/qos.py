@@ -1,0 +1,21 @@
+"""QoS profiles of the fivebar topics, defined once (REP-2003 habits).
+
+* interferometer samples: ``qos_profile_sensor_data`` (best effort, keep last 5);
+* joint states and poses: reliable, keep last 10 (as joint_state_broadcaster);
+* latched things (a calibration result, driver status): reliable, transient local, depth 1.
+"""
+
+from rclpy.qos import (
+    DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data,
+)
+
+SENSOR = qos_profile_sensor_data
+STATE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+COMMAND = STATE
+LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)

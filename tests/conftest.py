@@ -1,0 +1,44 @@
+"""Shared fixtures: a ROS domain of each test's own, installed nodes, a test-side ROS client."""
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+from rosutil import NodeProcess, RosHarness, allocate_domain, ros_env  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config'
+
+
+@pytest.fixture
+def ros_domain():
+    with allocate_domain() as domain:
+        yield domain
+
+
+@pytest.fixture
+def ros(ros_domain):
+    harness = RosHarness(ros_domain)
+    yield harness
+    harness.close()
+
+
+@pytest.fixture
+def spawn(ros_domain, tmp_path):
+    """spawn(package, executable, *args, env={...}) -> NodeProcess; all stopped at teardown."""
+    procs = []
+
+    def start(package, name, *args, env=None):
+        proc = NodeProcess(package, name, list(args), ros_env(ros_domain, **(env or {})),
+                           tmp_path / 'logs')
+        procs.append(proc)
+        return proc
+
+    yield start
+    for proc in reversed(procs):
+        proc.stop()
