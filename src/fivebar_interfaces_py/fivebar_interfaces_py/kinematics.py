@@ -30,7 +30,7 @@ NEAR_IK_SINGULARITY = 2  # a leg stretched out or folded: proximal and distal li
 NEAR_DK_SINGULARITY = 3  # distal links aligned: the platform loses stiffness along them
 STATUS_TEXT = {
     OK: 'ok',
-    UNREACHABLE: 'out of reach',
+    UNREACHABLE: 'out of reach',  # also: only reachable in the other assembly mode
     NEAR_IK_SINGULARITY: 'near an inverse-kinematics (leg) singularity',
     NEAR_DK_SINGULARITY: 'near a direct-kinematics (parallel) singularity',
 }
@@ -177,22 +177,32 @@ def _classify(reach_ok: np.ndarray, ik: np.ndarray, dk: np.ndarray, margin: floa
 
 def forward(
     q: np.ndarray, p: FiveBarParams = NOMINAL, margin: float = DEFAULT_SINGULARITY_MARGIN,
+    classify: bool = True,
 ) -> KinematicsResult:
-    """End point C (..., 2) for absolute joint angles q (..., 2), assembly mode of REFERENCE.md."""
+    """End point C (..., 2) for absolute joint angles q (..., 2), assembly mode of REFERENCE.md.
+
+    With ``classify=False`` the singularity measures are skipped (status only tells reach):
+    fits evaluate the model many times and check singularities once, on the result.
+    """
     q = np.asarray(q, dtype=float)
-    a1, a2 = elbows(q, p)
-    d = a2 - a1
-    dist2 = np.sum(d * d, axis=-1)
+    # component arrays, not stacked (..., 2) temporaries: this is the hot path of every fit
+    a1x = p.e + p.l11 * np.cos(q[..., 0])
+    a1y = p.l11 * np.sin(q[..., 0])
+    dx = -p.e + p.l12 * np.cos(q[..., 1]) - a1x
+    dy = p.l12 * np.sin(q[..., 1]) - a1y
+    dist2 = dx * dx + dy * dy
     dist = np.sqrt(dist2)
     safe = np.where(dist > 0, dist, 1.0)
-    # foot point along A1->A2 and height above it
+    # foot point along A1->A2 and height above it, on the right of A1->A2
     along = (p.l21 ** 2 - p.l22 ** 2 + dist2) / (2.0 * safe)
-    h2 = p.l21 ** 2 - along ** 2
+    h2 = p.l21 ** 2 - along * along
     reach_ok = (h2 >= 0) & (dist > 0)
     h = np.sqrt(np.clip(h2, 0.0, None))
-    u = d / safe[..., None]
-    right = np.stack([u[..., 1], -u[..., 0]], axis=-1)  # u rotated by -90 deg
-    c = a1 + along[..., None] * u + h[..., None] * right
+    ux, uy = dx / safe, dy / safe
+    c = np.stack([a1x + along * ux + h * uy, a1y + along * uy - h * ux], axis=-1)
+    if not classify:
+        status = np.where(reach_ok, OK, UNREACHABLE).astype(np.int8)
+        return KinematicsResult(c, status)
     ik, dk = singularity_measures(q, c, p)
     return KinematicsResult(c, _classify(reach_ok, ik, dk, margin), {'ik': ik, 'dk': dk})
 
@@ -214,63 +224,79 @@ def inverse(
         alpha = np.arccos(np.clip(cos_alpha, -1.0, 1.0))
         thetas.append(np.arctan2(d[..., 1], d[..., 0]) + sign * alpha)
     q = np.stack(thetas, axis=-1)
+    # The elbows-out solution can put C on the near side of the elbows: that point belongs to the
+    # other assembly mode, which this robot never reaches (forward() would give another point).
+    a1, a2 = elbows(q, p)
+    reach_ok &= _cross(a2 - a1, c - a1) < 0
     ik, dk = singularity_measures(q, c, p)
     return KinematicsResult(q, _classify(reach_ok, ik, dk, margin), {'ik': ik, 'dk': dk})
 
 
-def _constraint_parts(q: np.ndarray, c: np.ndarray, p: FiveBarParams):
-    """u_i = C - A_i and dA_i/dtheta_i for the closure constraints |C - A_i|^2 = l2i^2."""
+def _closure_terms(q: np.ndarray, p: FiveBarParams, c: np.ndarray | None):
+    """cos/sin of q, u_i = C - A_i, and the responses w_i of dC to unit right-hand sides.
+
+    Differentiating the closures |C - A_i|^2 = l2i^2 gives u_i . dC = rhs_i; solving the 2x2
+    system in closed form, dC = rhs_1 w_1 + rhs_2 w_2. At a direct-kinematics singularity
+    (u_1 parallel to u_2) the responses are set to 0 rather than inf.
+    """
     q = np.asarray(q, dtype=float)
-    a1, a2 = elbows(q, p)
-    u1, u2 = c - a1, c - a2
-    da1 = p.l11 * np.stack([-np.sin(q[..., 0]), np.cos(q[..., 0])], axis=-1)
-    da2 = p.l12 * np.stack([-np.sin(q[..., 1]), np.cos(q[..., 1])], axis=-1)
-    return u1, u2, da1, da2
+    if c is None:
+        c = forward(q, p, classify=False).values
+    c1, s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
+    c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
+    u1x = c[..., 0] - (p.e + p.l11 * c1)
+    u1y = c[..., 1] - p.l11 * s1
+    u2x = c[..., 0] - (-p.e + p.l12 * c2)
+    u2y = c[..., 1] - p.l12 * s2
+    det = u1x * u2y - u1y * u2x
+    good = np.abs(det) > 1e-300
+    inv_det = np.where(good, 1.0, 0.0) / np.where(good, det, 1.0)
+    w1 = (u2y * inv_det, -u2x * inv_det)
+    w2 = (-u1y * inv_det, u1x * inv_det)
+    return (c1, s1, c2, s2), (u1x, u1y, u2x, u2y), w1, w2
 
 
-def _solve_jx(u1: np.ndarray, u2: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve [u1; u2] dC = rhs for dC, rhs shape (..., 2, k); singular rows give 0, never NaN."""
-    det = _cross(u1, u2)
-    safe = np.where(np.abs(det) > 1e-300, det, 1.0)
-    # inverse of [[u1x, u1y], [u2x, u2y]] = 1/det [[u2y, -u1y], [-u2x, u1x]]
-    inv = np.stack([
-        np.stack([u2[..., 1], -u1[..., 1]], axis=-1),
-        np.stack([-u2[..., 0], u1[..., 0]], axis=-1),
-    ], axis=-2) / safe[..., None, None]
-    out = inv @ rhs
-    return np.where((np.abs(det) > 1e-300)[..., None, None], out, 0.0)
+def jacobian(q: np.ndarray, p: FiveBarParams = NOMINAL, c: np.ndarray | None = None,
+             ) -> np.ndarray:
+    """Analytic dC/dq, shape (..., 2, 2), at absolute joint angles q (..., 2).
+
+    ``c``: the end points forward(q, p) when the caller has them already.
+    """
+    (c1, s1, c2, s2), (u1x, u1y, u2x, u2y), w1, w2 = _closure_terms(q, p, c)
+    rho1 = p.l11 * (u1y * c1 - u1x * s1)   # u1 . dA1/dtheta1
+    rho2 = p.l12 * (u2y * c2 - u2x * s2)
+    out = np.empty(np.shape(u1x) + (2, 2))
+    for i in range(2):
+        out[..., i, 0] = rho1 * w1[i]
+        out[..., i, 1] = rho2 * w2[i]
+    return out
 
 
-def jacobian(q: np.ndarray, p: FiveBarParams = NOMINAL) -> np.ndarray:
-    """Analytic dC/dq, shape (..., 2, 2), at absolute joint angles q (..., 2)."""
-    c = forward(q, p).values
-    u1, u2, da1, da2 = _constraint_parts(q, c, p)
-    zeros = np.zeros(u1.shape[:-1])
-    rhs = np.stack([
-        np.stack([np.sum(u1 * da1, axis=-1), zeros], axis=-1),
-        np.stack([zeros, np.sum(u2 * da2, axis=-1)], axis=-1),
-    ], axis=-2)
-    return _solve_jx(u1, u2, rhs)
-
-
-def param_jacobian(q: np.ndarray, p: FiveBarParams = NOMINAL) -> np.ndarray:
+def param_jacobian(q: np.ndarray, p: FiveBarParams = NOMINAL, c: np.ndarray | None = None,
+                   ) -> np.ndarray:
     """Analytic dC/d(PARAM_NAMES), shape (..., 2, 7), at joint angles q = home + dq.
 
     The home angles enter through q (q_i = theta_i0 + dq_i), so dC/dtheta_i0 = dC/dq_i.
+    ``c``: the end points forward(q, p) when the caller has them already. Right-hand sides of
+    u_i . dC = u_i . dA_i + l2i dl2i, per parameter: theta_i0 -> u_i . dA_i/dtheta_i;
+    e -> (u1x, -u2x) since motor 1 sits at (+e, 0) and motor 2 at (-e, 0); l1i -> u_i . (cos,
+    sin); l2i -> l2i.
     """
-    q = np.asarray(q, dtype=float)
-    c = forward(q, p).values
-    u1, u2, da1, da2 = _constraint_parts(q, c, p)
-    z = np.zeros(u1.shape[:-1])
-    dot = lambda a, b: np.sum(a * b, axis=-1)  # noqa: E731
-    cos1, sin1 = np.cos(q[..., 0]), np.sin(q[..., 0])
-    cos2, sin2 = np.cos(q[..., 1]), np.sin(q[..., 1])
-    # u_i . dC = u_i . dA_i + l2i dl2i; dA1/de = (1, 0), dA2/de = (-1, 0)
-    row1 = np.stack([dot(u1, da1), z, u1[..., 0], u1[..., 0] * cos1 + u1[..., 1] * sin1, z,
-                     np.full_like(z, p.l21), z], axis=-1)
-    row2 = np.stack([z, dot(u2, da2), -u2[..., 0], z, u2[..., 0] * cos2 + u2[..., 1] * sin2,
-                     z, np.full_like(z, p.l22)], axis=-1)
-    return _solve_jx(u1, u2, np.stack([row1, row2], axis=-2))
+    (c1, s1, c2, s2), (u1x, u1y, u2x, u2y), w1, w2 = _closure_terms(q, p, c)
+    rho1 = p.l11 * (u1y * c1 - u1x * s1)
+    rho2 = p.l12 * (u2y * c2 - u2x * s2)
+    sig1 = u1x * c1 + u1y * s1
+    sig2 = u2x * c2 + u2y * s2
+    out = np.empty(np.shape(u1x) + (2, 7))
+    for i in range(2):
+        out[..., i, 0] = rho1 * w1[i]
+        out[..., i, 1] = rho2 * w2[i]
+        out[..., i, 2] = u1x * w1[i] - u2x * w2[i]
+        out[..., i, 3] = sig1 * w1[i]
+        out[..., i, 4] = sig2 * w2[i]
+        out[..., i, 5] = p.l21 * w1[i]
+        out[..., i, 6] = p.l22 * w2[i]
+    return out
 
 
 def check_points(
