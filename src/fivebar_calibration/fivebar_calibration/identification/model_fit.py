@@ -1,0 +1,268 @@
+"""Residuals and analytic Jacobian of the measurement model w.r.t. a chosen set of free parameters.
+
+The model of one averaged interferometer reading (REFERENCE.md; ``fivebar_interfaces_py``'s
+``kinematics.forward`` and ``measurement.to_measurement_frame``)::
+
+    q_i = theta0 + dq_i,                  P_i = F(q_i, L)
+    displacement:  h_i = R(phi)^T (P_i - F(theta0 + zero_dq, L))
+    absolute:      h_i = R(phi)^T P_i
+
+with theta0 = (theta10, theta20) the joint angles at the home index, L the link lengths and phi
+the rotation of the interferometer frame against the base frame. The zero point of displacement
+mode moves with the parameters: its Jacobian enters every row (dh_i = R^T (dP_i - dP_zero)).
+
+The full parameter vector is ``FULL_NAMES`` = kinematics.PARAM_NAMES + ('rotation',). A fit frees
+a subset of it; ``l1`` and ``l2`` tie both legs' links (l11 = l12, l21 = l22) as the paper's
+model does. Free parameters are in SI (rad, m).
+
+Residuals follow scipy's ``fun(x, *args)`` form, model minus data, divided by the reading's
+standard deviation when one is given, flattened as (x_0, y_0, x_1, y_1, ...)::
+
+    least_squares(residuals, problem.x0, jac=jacobian, args=(problem,))
+
+Everything is vectorised over the points; one forward call covers the points and the zero point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from fivebar_interfaces_py import kinematics as kin
+from fivebar_interfaces_py import measurement as meas_eq
+
+#: Full parameter vector: the robot's seven and the interferometer frame rotation (rad).
+FULL_NAMES = kin.PARAM_NAMES + ('rotation',)
+FULL_UNITS = kin.PARAM_UNITS + ('rad',)
+
+#: Free-parameter names and the full-vector entries each one moves.
+FREE_TO_FULL = {
+    'theta10': ('theta10',), 'theta20': ('theta20',), 'e': ('e',),
+    'l1': ('l11', 'l12'), 'l2': ('l21', 'l22'),
+    'l11': ('l11',), 'l12': ('l12',), 'l21': ('l21',), 'l22': ('l22',),
+    'rotation': ('rotation',),
+}
+FREE_UNITS = {n: ('rad' if n in ('theta10', 'theta20', 'rotation') else 'm') for n in FREE_TO_FULL}
+
+#: The named parameter sets of the issue.
+PARAM_SETS = {
+    'home': ('theta10', 'theta20'),
+    'home+lengths': ('theta10', 'theta20', 'e', 'l1', 'l2'),
+    'extended': ('theta10', 'theta20', 'e', 'l11', 'l12', 'l21', 'l22', 'rotation'),
+}
+
+
+def free_names(param_set: str | Sequence[str]) -> tuple[str, ...]:
+    """Free names of a named set or an explicit sequence, checked (ValueError with a reason)."""
+    if isinstance(param_set, str):
+        if param_set not in PARAM_SETS:
+            raise ValueError(f'param_set must be one of {", ".join(PARAM_SETS)}, '
+                             f'got {param_set!r}')
+        return PARAM_SETS[param_set]
+    names = tuple(param_set)
+    if not names:
+        raise ValueError('at least one free parameter is needed')
+    unknown = [n for n in names if n not in FREE_TO_FULL]
+    if unknown:
+        raise ValueError(f'unknown parameter(s) {", ".join(unknown)}; '
+                         f'known: {", ".join(FREE_TO_FULL)}')
+    slots = [s for n in names for s in FREE_TO_FULL[n]]
+    if len(set(slots)) != len(slots):
+        raise ValueError(f'parameters {", ".join(names)} free the same link twice '
+                         '(l1 ties l11 and l12, l2 ties l21 and l22)')
+    return names
+
+
+@dataclass
+class FitProblem:
+    """Data and fixed parameters of one identification; build it with ``make_problem``.
+
+    ``base`` is the full vector (FULL_NAMES) holding the values of the parameters that are not
+    free; ``tie`` maps the free vector x into it: full = base_fixed + tie @ x.
+    """
+
+    dq: np.ndarray                 # (N, 2) joint increments from the home index, rad
+    meas: np.ndarray               # (N, 2) averaged readings, m (interferometer frame)
+    sigma: np.ndarray | None       # (N, 2) standard deviation of each reading, m, or None
+    mode: str
+    zero_dq: np.ndarray            # (2,) joint increments at which the beams were zeroed, rad
+    names: tuple[str, ...]
+    base: np.ndarray               # (8,) full vector: fixed values (free slots overwritten)
+    tie: np.ndarray                # (8, p) full-vector slots moved by each free parameter
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def n_points(self) -> int:
+        return int(self.dq.shape[0])
+
+    @property
+    def n_free(self) -> int:
+        return len(self.names)
+
+    @property
+    def x0(self) -> np.ndarray:
+        """Free values taken from ``base`` (a tied pair starts at its mean)."""
+        return (self.tie.T @ self.base) / self.tie.sum(axis=0)
+
+    def full(self, x: np.ndarray) -> np.ndarray:
+        """Full vector (FULL_NAMES) for free values x."""
+        fixed = self.base * (self.tie.sum(axis=1) == 0)
+        return fixed + self.tie @ np.asarray(x, dtype=float)
+
+    def params(self, x: np.ndarray) -> tuple[kin.FiveBarParams, float]:
+        """(robot parameters, frame rotation) for free values x."""
+        v = self.full(x)
+        return kin.FiveBarParams.from_vector(v[:7]), float(v[7])
+
+    def subset(self, rows: np.ndarray) -> 'FitProblem':
+        """The same problem on a subset of the points (validation, pose selection)."""
+        rows = np.asarray(rows)
+        return FitProblem(self.dq[rows], self.meas[rows],
+                          None if self.sigma is None else self.sigma[rows], self.mode,
+                          self.zero_dq, self.names, self.base.copy(), self.tie)
+
+    def with_free(self, names: Sequence[str], x: np.ndarray | None = None) -> 'FitProblem':
+        """The same data with another free set, fixed values taken at x (default x0)."""
+        base = self.full(self.x0 if x is None else x)
+        names = free_names(names)
+        return FitProblem(self.dq, self.meas, self.sigma, self.mode, self.zero_dq, names, base,
+                          _tie_matrix(names))
+
+
+def _tie_matrix(names: Sequence[str]) -> np.ndarray:
+    tie = np.zeros((len(FULL_NAMES), len(names)))
+    for j, n in enumerate(names):
+        for slot in FREE_TO_FULL[n]:
+            tie[FULL_NAMES.index(slot), j] = 1.0
+    return tie
+
+
+def _as_points(name: str, a, n: int | None = None) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f'{name} must have shape (N, 2), got {arr.shape}')
+    if n is not None and arr.shape[0] != n:
+        raise ValueError(f'{name} has {arr.shape[0]} rows, expected {n}')
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f'{name} must be finite')
+    return arr
+
+
+def make_problem(
+    dq: np.ndarray, meas: np.ndarray, *, mode: str, nominal: kin.FiveBarParams,
+    free: str | Sequence[str] = 'home', zero_dq: Sequence[float] = (0.0, 0.0),
+    sigma: np.ndarray | None = None, rotation: float = 0.0,
+) -> FitProblem:
+    """Check the inputs and build a FitProblem; ValueError with a plain reason when they are bad.
+
+    ``nominal`` gives the starting values and the values of the parameters that are not free;
+    ``sigma`` (N, 2) the standard deviation of each reading (None: unweighted).
+    """
+    if mode not in meas_eq.MODES:
+        raise ValueError(f'mode must be one of {", ".join(meas_eq.MODES)}, got {mode!r}')
+    dq = _as_points('dq', dq)
+    meas = _as_points('meas', meas, dq.shape[0])
+    if dq.shape[0] < 1:
+        raise ValueError('no points')
+    if sigma is not None:
+        sigma = _as_points('sigma', sigma, dq.shape[0])
+        if np.any(sigma <= 0):
+            raise ValueError('sigma must be positive')
+    z = np.asarray(zero_dq, dtype=float)
+    if z.shape != (2,) or not np.all(np.isfinite(z)):
+        raise ValueError('zero_dq must be two finite numbers')
+    reason = nominal.validate()
+    if reason:
+        raise ValueError(f'nominal parameters: {reason}')
+    if not np.isfinite(rotation):
+        raise ValueError('rotation must be finite')
+    names = free_names(free)
+    base = np.append(nominal.vector(), float(rotation))
+    return FitProblem(dq, meas, sigma, mode, z, names, base, _tie_matrix(names))
+
+
+def _joint_angles(problem: FitProblem, p: kin.FiveBarParams) -> np.ndarray:
+    """Absolute joint angles of the points, the zero point appended in displacement mode."""
+    q = p.home + problem.dq
+    if problem.mode == meas_eq.DISPLACEMENT:
+        q = np.vstack([q, p.home + problem.zero_dq])
+    return q
+
+
+def _forward(x: np.ndarray, problem: FitProblem):
+    """Forward kinematics at x, cached for the last x (residuals then jacobian at the same x)."""
+    key = np.asarray(x, dtype=float).tobytes()
+    if problem._cache.get('key') != key:
+        p, rot = problem.params(x)
+        # reach only: singularity measures are not needed on every evaluation
+        res = kin.forward(_joint_angles(problem, p), p, classify=False)
+        problem._cache.clear()
+        problem._cache.update(key=key, p=p, rot=rot, c=res.values, status=res.status)
+    c = problem._cache
+    return c['p'], c['rot'], c['c'], c['status']
+
+
+def _readings(problem: FitProblem, c: np.ndarray, rot: float) -> np.ndarray:
+    n = problem.n_points
+    zero = c[n] if problem.mode == meas_eq.DISPLACEMENT else None
+    return meas_eq.to_measurement_frame(c[:n], problem.mode, zero, rot)
+
+
+def predict(x: np.ndarray, problem: FitProblem) -> np.ndarray:
+    """Model readings h(x), shape (N, 2), m, interferometer frame."""
+    _, rot, c, _ = _forward(x, problem)
+    return _readings(problem, c, rot)
+
+
+def reach_status(x: np.ndarray, problem: FitProblem) -> np.ndarray:
+    """Reach status (kinematics.OK or UNREACHABLE) of each point under x, shape (N,)."""
+    return _forward(x, problem)[3][:problem.n_points]
+
+
+def residuals(x: np.ndarray, problem: FitProblem) -> np.ndarray:
+    """Weighted residuals (h(x) - m) / sigma, shape (2N,)."""
+    r = predict(x, problem) - problem.meas
+    if problem.sigma is not None:
+        r = r / problem.sigma
+    return r.ravel()
+
+
+def model_jacobian(x: np.ndarray, problem: FitProblem) -> np.ndarray:
+    """Unweighted dh/dx, shape (N, 2, p)."""
+    p, rot, c, _ = _forward(x, problem)
+    n = problem.n_points
+    q = _joint_angles(problem, p)
+    jp = kin.param_jacobian(q, p, c)                                # (N[+1], 2, 7)
+    # tie the 7 robot columns to the free parameters first (a 2-D matmul, not N tiny ones)
+    tie = problem.tie                                               # (8, p)
+    jt = (jp.reshape(-1, 7) @ tie[:7]).reshape(-1, 2, tie.shape[1])
+    if problem.mode == meas_eq.DISPLACEMENT:
+        jt = jt[:n] - jt[n]   # the reading is relative to the zero point
+        v = c[:n] - c[n]
+    else:
+        v = c[:n]
+    if rot == 0.0 and not np.any(tie[7]):
+        return jt  # R = I and no rotation column: nothing to mix (every non-extended fit)
+    # rows are read as v R (measurement.py): d(v R) = dv R, and d(v R)/dphi = v dR/dphi
+    rmat = meas_eq.rotation_matrix(rot)
+    jh = np.empty_like(jt)
+    jh[:, 0, :] = jt[:, 0, :] * rmat[0, 0] + jt[:, 1, :] * rmat[1, 0]
+    jh[:, 1, :] = jt[:, 0, :] * rmat[0, 1] + jt[:, 1, :] * rmat[1, 1]
+    if np.any(tie[7]):
+        drot = np.array([[-np.sin(rot), -np.cos(rot)], [np.cos(rot), -np.sin(rot)]])
+        jh += (v @ drot)[..., None] * tie[7]
+    return jh
+
+
+def jacobian(x: np.ndarray, problem: FitProblem) -> np.ndarray:
+    """Jacobian of ``residuals``, shape (2N, p)."""
+    j = model_jacobian(x, problem).reshape(2 * problem.n_points, problem.n_free)
+    if problem.sigma is not None:
+        j = j / problem.sigma.reshape(-1, 1)
+    return j
+
+
+def residuals_and_jacobian(x: np.ndarray, problem: FitProblem) -> tuple[np.ndarray, np.ndarray]:
+    """Both at once (one forward pass shared)."""
+    return residuals(x, problem), jacobian(x, problem)

@@ -1,0 +1,246 @@
+"""``identify``: offline identification of a recorded sweep CSV (no ROS needed).
+
+    identify --input sweep.csv [--method nlr|iterative|both] [--params home|home+lengths|extended]
+             [--mode displacement|absolute] [--nominal FILE] [--json] [--robust] [--unweighted]
+             [--solver gn|lm|trf] [--kfold K]
+
+Prints a table for people (mm, um, deg) or, with ``--json``, one JSON object (SI). Flags
+override the file's meta lines. ``--nominal`` reads a parameters YAML with ``home_position`` (rad)
+and ``link_lengths`` (e, l1, l2, m), optionally ``link_lengths_extended`` (5 values), at the top
+level, under ``ros__parameters`` or under ``<node>: ros__parameters`` (the ``--params-file``
+format). Exit status: 0 identified, 1 refused or failed (the reason is printed), 2 bad flags or
+a bad file (one error line on stderr, never a traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Sequence
+
+import numpy as np
+from fivebar_interfaces_py import kinematics as kin
+
+from .identification import facade
+from .identification import validation
+from .sweep_csv import SweepFileError, read_sweep
+
+PROG = 'identify'
+
+
+class UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, no usage dump
+        raise UsageError(message)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description='Identify the five-bar home offsets (and link lengths) '
+                                       'from a recorded sweep CSV.')
+    p.add_argument('--input', '-i', required=True, metavar='CSV', help='sweep CSV file')
+    p.add_argument('--method', choices=facade.METHODS, default='nlr',
+                   help="nlr: nonlinear regression; iterative: the paper's E_G iteration "
+                        '(home only); both (default: nlr)')
+    p.add_argument('--params', choices=facade.PARAM_SETS, default='home',
+                   help='free parameters of the regression (default: home)')
+    p.add_argument('--mode', choices=('displacement', 'absolute'),
+                   help="measurement model (default: the file's mode line)")
+    p.add_argument('--nominal', metavar='YAML',
+                   help='parameters YAML of the model the controller used for the sweep (the '
+                        "dq are relative to its home; default: the file's meta lines)")
+    p.add_argument('--json', action='store_true', help='print one JSON object (SI units)')
+    p.add_argument('--robust', action='store_true', help='robust (Cauchy) loss against outliers')
+    p.add_argument('--unweighted', action='store_true',
+                   help='ignore the std column (equal weights)')
+    p.add_argument('--solver', choices=('gn', 'lm', 'trf'), default='gn',
+                   help='regression solver (default: gn, Gauss-Newton)')
+    p.add_argument('--kfold', type=int, metavar='K',
+                   help='also report K-fold cross-validated (held-out) errors')
+    return p
+
+
+def _find_params(doc) -> dict | None:
+    if not isinstance(doc, dict):
+        return None
+    if 'home_position' in doc or 'link_lengths' in doc:
+        return doc
+    if isinstance(doc.get('ros__parameters'), dict):
+        return _find_params(doc['ros__parameters'])
+    for value in doc.values():
+        if isinstance(value, dict) and isinstance(value.get('ros__parameters'), dict):
+            found = _find_params(value['ros__parameters'])
+            if found:
+                return found
+    return None
+
+
+def _numbers(name: str, value, count: int) -> list[float]:
+    if not isinstance(value, (list, tuple)) or len(value) != count:
+        raise UsageError(f'{name} must be a list of {count} numbers')
+    try:
+        out = [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise UsageError(f'{name} must be a list of {count} numbers') from None
+    if not all(math.isfinite(v) for v in out) or any(isinstance(v, bool) for v in value):
+        raise UsageError(f'{name} must be finite numbers')
+    return out
+
+
+def load_nominal(path: str) -> kin.FiveBarParams:
+    """FiveBarParams from a parameters YAML (see the module docstring); UsageError if bad."""
+    import yaml
+    try:
+        with open(path, encoding='utf-8') as f:
+            doc = yaml.safe_load(f)
+    except OSError as exc:
+        raise UsageError(f'--nominal {path}: cannot read: {exc.strerror or exc}') from None
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise UsageError(f'--nominal {path}: not valid YAML: {first}') from None
+    params = _find_params(doc)
+    if params is None:
+        raise UsageError(f'--nominal {path}: no home_position / link_lengths found')
+    p = kin.NOMINAL
+    try:
+        if 'home_position' in params:
+            p = p.with_home(_numbers('home_position', params['home_position'], 2))
+        if 'link_lengths' in params:
+            p = p.with_lengths(_numbers('link_lengths', params['link_lengths'], 3))
+        ext = params.get('link_lengths_extended')
+        if ext:
+            p = kin.FiveBarParams(p.theta10, p.theta20,
+                                  *_numbers('link_lengths_extended', ext, 5))
+    except UsageError as exc:
+        raise UsageError(f'--nominal {path}: {exc}') from None
+    reason = p.validate()
+    if reason:
+        raise UsageError(f'--nominal {path}: {reason}')
+    if max(p.e, p.l11, p.l12, p.l21, p.l22) > 10.0:
+        raise UsageError(f'--nominal {path}: lengths must be in m (mm given?)')
+    return p
+
+
+# ----------------------------------------------------------------------------- human output
+
+def _fmt_param(name: str, value: float, half: float | None, std: float | None) -> str:
+    if name in ('theta10', 'theta20', 'rotation'):
+        v = f'{value:.6f} rad ({math.degrees(value):.4f} deg)'
+        h = '' if half is None else f'+- {half:.3g} rad ({math.degrees(half) * 3600:.3g} arcsec)'
+    else:
+        v = f'{value * 1e3:.5f} mm'
+        h = '' if half is None else f'+- {half * 1e6:.3g} um'
+    s = '' if std is None else (f'{std:.3g} rad' if name in ('theta10', 'theta20', 'rotation')
+                                else f'{std * 1e6:.3g} um')
+    return f'  {name:9s} {v:34s} {h:34s} {s}'
+
+
+def _stats_line(label: str, st: dict) -> str:
+    if not st:
+        return f'  {label:22s} -'
+    return (f'  {label:22s} {st["mean"] * 1e3:10.5f} {st["max"] * 1e3:10.5f} '
+            f'{st["variance"] * 1e6:12.4g} {st["rms"] * 1e3:10.5f}')
+
+
+def human(rep: facade.IdentificationReport, path: str, kf=None) -> str:
+    out = [f'{PROG}: {path}: {rep.n_points} points, {rep.mode or "mode unknown"} mode, '
+           f'weighting {rep.weighting or "-"}',
+           f'nominal home {rep.nominal.theta10:.6f}, {rep.nominal.theta20:.6f} rad; '
+           f'lengths e, l1, l2 = {", ".join(f"{v * 1e3:.4f}" for v in rep.nominal.link_lengths)}'
+           ' mm']
+    for name, m in rep.methods.items():
+        extra = f', {m.iterations} iterations' if m.iterations else ''
+        out.append('')
+        out.append(f'{name} ({m.solver}{extra}): {"ok" if m.success else "FAILED"}: '
+                   f'{m.message}')
+        out.append(f'  {"parameter":9s} {"estimate":34s} {"95 % interval":34s} std')
+        for n in m.names:
+            ci = m.ci95.get(n)
+            half = None if ci is None else 0.5 * (ci[1] - ci[0])
+            out.append(_fmt_param(n, m.estimates[n], half, m.std.get(n)))
+        if m.eg_history:
+            hist = ', '.join(f'{v * 1e6:.3g}' for v in m.eg_history[:8])
+            more = ' ...' if len(m.eg_history) > 8 else ''
+            out.append(f'  |E_G| history (um): {hist}{more}')
+        if m.condition_number is not None:
+            out.append(f'  condition number {m.condition_number:.3g}')
+        if m.chi2 is not None:
+            out.append(f'  chi-square: {m.chi2.message}')
+        if m.correlation is not None and len(m.names) > 1:
+            c = np.asarray(m.correlation)
+            iu = np.triu_indices(len(m.names), 1)
+            k = int(np.argmax(np.abs(c[iu])))
+            out.append(f'  largest correlation {m.names[iu[0][k]]}/{m.names[iu[1][k]]} '
+                       f'{c[iu][k]:+.3f}')
+    out.append('')
+    out.append(f'  {"position error (mm)":22s} {"mean":>10s} {"max":>10s} {"var (mm^2)":>12s} '
+               f'{"rms":>10s}')
+    out.append(_stats_line('before', rep.before))
+    for name, m in rep.methods.items():
+        out.append(_stats_line(f'after {name}', m.after))
+    if kf is not None:
+        out.append(_stats_line(f'held-out ({len(kf.folds)}-fold)', kf.test_after)
+                   if kf.success else f'  held-out: {kf.message}')
+    out.append('')
+    if rep.success:
+        h = rep.home_position
+        out.append(f'identified: home_position [{h[0]:.9f}, {h[1]:.9f}] rad, link_lengths '
+                   f'[{", ".join(f"{v:.9f}" for v in rep.link_lengths)}] m')
+        if rep.link_lengths_extended is not None:
+            ext = ', '.join(f'{v:.9f}' for v in rep.link_lengths_extended)
+            out.append(f'  link_lengths_extended [{ext}] m, frame rotation '
+                       f'{rep.frame_rotation:.3g} rad')
+    for w in rep.warnings:
+        out.append(f'warning: {w}')
+    out.append(('result: ' if rep.success else 'REFUSED: ') + rep.message)
+    return '\n'.join(out)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args_list = sys.argv[1:] if argv is None else list(argv)
+    # ROS passes --ros-args ... when started by ros2 run; they are not ours
+    if '--ros-args' in args_list:
+        args_list = args_list[:args_list.index('--ros-args')]
+    try:
+        args = _parser().parse_args(args_list)
+        if args.kfold is not None and args.kfold < 2:
+            raise UsageError('--kfold must be at least 2')
+        nominal = load_nominal(args.nominal) if args.nominal else None
+        sweep = read_sweep(args.input)
+        rep = facade.identify(sweep, method=args.method, param_set=args.params, mode=args.mode,
+                              nominal=nominal, robust=args.robust,
+                              weighted=not args.unweighted, solver=args.solver)
+        kf = None
+        if args.kfold and rep.success:
+            if args.kfold > sweep.n_points:
+                raise UsageError(f'--kfold {args.kfold} exceeds the {sweep.n_points} points')
+            kf = validation.kfold(sweep, k=args.kfold, method=args.method,
+                                  param_set=args.params, mode=args.mode, nominal=nominal,
+                                  robust=args.robust, weighted=not args.unweighted,
+                                  solver=args.solver)
+    except (UsageError, SweepFileError) as exc:
+        print(f'{PROG}: error: {exc}', file=sys.stderr)
+        return 2
+    except SystemExit as exc:      # -h / --help
+        return int(exc.code or 0)
+    except Exception as exc:       # noqa: BLE001 - promise: one line, never a traceback
+        print(f'{PROG}: error: unexpected {type(exc).__name__}: {exc}'.splitlines()[0],
+              file=sys.stderr)
+        return 2
+    if args.json:
+        d = rep.to_dict()
+        d['input'] = args.input
+        if kf is not None:
+            d['validation'] = kf.to_dict()
+        print(json.dumps(d, allow_nan=False))
+    else:
+        print(human(rep, args.input, kf))
+    return 0 if rep.success else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

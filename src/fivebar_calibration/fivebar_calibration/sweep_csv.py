@@ -1,0 +1,436 @@
+"""The sweep CSV of docs/CONTRACT.md: written by the calibration node, read by ``identify``.
+
+Layout: ``# key: value`` meta lines, the header
+``index,target_x,target_y,dq1,dq2,meas_x,meas_y,std_x,std_y,n_samples``, one row per measured
+point. SI throughout: targets m (base frame), dq rad (joint increments from the home index at
+which the point was measured), meas m (averaged interferometer reading), std m (sample standard
+deviation of the samples that were averaged; the reading's own standard deviation is
+std / sqrt(n_samples)).
+
+Meta keys: ``fivebar_sweep: 1``, ``mode: displacement|absolute``, ``nominal_home_position: a, b``
+(rad), ``nominal_link_lengths: e, l1, l2`` (m), ``zero_dq: a, b`` (rad, default 0, 0 = home),
+optional ``noise_sigma`` (m per sample, one or two values), ``created``, ``rig``; this module also
+reads an optional ``nominal_link_lengths_extended: e, l11, l12, l21, l22`` (m). Other keys are
+kept as strings. Missing nominal values default to the paper's nominal model (meta
+``nominal_source: default``); a missing mode stays None (``identify`` then needs ``--mode``).
+
+* ``SweepWriter(path, meta)``: writes the meta and header at once, then ``append(index,
+  target_xy, dq, meas_xy, std_xy, n_samples)`` writes one row, flushes and fsyncs it, so a crash
+  loses at most the row being written.
+* ``read_sweep(path)`` / ``parse_sweep(text)``: a ``Sweep``, or ``SweepFileError`` (a ValueError)
+  with a one-line message for any bad file: unreadable, bad meta, missing columns, malformed or
+  non-finite values, too few points, duplicated or unreachable points. Nothing else escapes.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+from fivebar_interfaces_py import kinematics as kin
+from fivebar_interfaces_py import measurement as meas_eq
+
+FORMAT_VERSION = '1'
+COLUMNS = ('index', 'target_x', 'target_y', 'dq1', 'dq2', 'meas_x', 'meas_y', 'std_x', 'std_y',
+           'n_samples')
+#: Fewest points a sweep file may hold (a fit needs at least as many points as parameters).
+MIN_POINTS = 3
+#: Targets closer than this (m) count as the same point.
+DUPLICATE_TOL = 1e-9
+#: Link lengths above this (m) are taken for a unit mistake (mm written as m).
+MAX_LENGTH = 10.0
+_META_LINE = re.compile(r'^#\s*([A-Za-z_][A-Za-z0-9_]*)\s*:\s*(.*?)\s*$')
+
+
+class SweepFileError(ValueError):
+    """A sweep file that cannot be used; the message is one line naming the file and the fault."""
+
+
+def _floats(text: str) -> list[float]:
+    return [float(t) for t in text.replace(',', ' ').split()]
+
+
+@dataclass
+class Sweep:
+    """A recorded sweep. Arrays in SI; ``meta`` holds at least mode, nominal and zero_dq.
+
+    meta['mode']: 'displacement' | 'absolute' | None; meta['nominal']: the FiveBarParams the
+    controller used (dq are relative to its home); meta['zero_dq']: (2,) rad; meta['noise_sigma']:
+    (2,) m per sample or None; other keys as read.
+    """
+
+    targets: np.ndarray        # (N, 2) m, base frame
+    dq: np.ndarray             # (N, 2) rad
+    meas: np.ndarray           # (N, 2) m, interferometer frame
+    std: np.ndarray            # (N, 2) m, sample std of the averaged samples
+    n_samples: np.ndarray      # (N,) int
+    index: np.ndarray          # (N,) int
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.targets = np.asarray(self.targets, dtype=float).reshape(-1, 2)
+        n = self.targets.shape[0]
+        self.dq = np.asarray(self.dq, dtype=float).reshape(n, 2)
+        self.meas = np.asarray(self.meas, dtype=float).reshape(n, 2)
+        self.std = np.asarray(self.std, dtype=float).reshape(n, 2)
+        self.n_samples = np.asarray(self.n_samples, dtype=int).reshape(n)
+        self.index = np.asarray(self.index, dtype=int).reshape(n)
+        meta = dict(self.meta)
+        meta.setdefault('mode', None)
+        meta.setdefault('nominal', kin.NOMINAL)
+        meta['zero_dq'] = np.asarray(meta.get('zero_dq', (0.0, 0.0)), dtype=float).reshape(2)
+        ns = meta.get('noise_sigma')
+        meta['noise_sigma'] = None if ns is None else np.broadcast_to(
+            np.asarray(ns, dtype=float), (2,)).copy()
+        self.meta = meta
+
+    @property
+    def n_points(self) -> int:
+        return int(self.targets.shape[0])
+
+    @property
+    def mode(self) -> str | None:
+        return self.meta['mode']
+
+    @property
+    def nominal(self) -> kin.FiveBarParams:
+        return self.meta['nominal']
+
+    @property
+    def zero_dq(self) -> np.ndarray:
+        return self.meta['zero_dq']
+
+    def subset(self, rows: Sequence[int] | np.ndarray) -> 'Sweep':
+        rows = np.asarray(rows)
+        return Sweep(self.targets[rows], self.dq[rows], self.meas[rows], self.std[rows],
+                     self.n_samples[rows], self.index[rows], dict(self.meta))
+
+    def reading_sigma(self) -> np.ndarray | None:
+        """Standard deviation of each averaged reading (N, 2), m, or None when unknown.
+
+        std / sqrt(n_samples) from the file; readings with std 0 (quantised or noise-free
+        data) are floored at a tenth of the median of the others, so no weight is infinite.
+        Without any positive std, meta noise_sigma / sqrt(n_samples); else None (unweighted).
+        """
+        n = np.maximum(self.n_samples, 1)[:, None]
+        se = self.std / np.sqrt(n)
+        pos = se[se > 0]
+        if pos.size:
+            return np.maximum(se, 0.1 * float(np.median(pos)))
+        ns = self.meta.get('noise_sigma')
+        if ns is not None and np.all(np.asarray(ns) > 0):
+            return np.broadcast_to(np.asarray(ns, dtype=float), (self.n_points, 2)) / np.sqrt(n)
+        return None
+
+
+def make_meta(mode: str | None, nominal: kin.FiveBarParams = kin.NOMINAL,
+              zero_dq: Sequence[float] = (0.0, 0.0), noise_sigma=None, **extra) -> dict:
+    """A meta dict for ``SweepWriter`` / ``write_sweep`` (extra keys are written as strings)."""
+    meta = {'mode': mode, 'nominal': nominal, 'zero_dq': np.asarray(zero_dq, dtype=float)}
+    if noise_sigma is not None:
+        meta['noise_sigma'] = noise_sigma
+    meta.update(extra)
+    return meta
+
+
+def _fmt(values: Iterable[float]) -> str:
+    return ', '.join(repr(float(v)) for v in values)
+
+
+def _meta_lines(meta: dict) -> list[str]:
+    mode = meta.get('mode')
+    if mode is not None and mode not in meas_eq.MODES:
+        raise ValueError(f'mode must be one of {", ".join(meas_eq.MODES)}, got {mode!r}')
+    nominal = meta.get('nominal', kin.NOMINAL)
+    if not isinstance(nominal, kin.FiveBarParams):
+        raise ValueError('meta nominal must be a FiveBarParams')
+    reason = nominal.validate()
+    if reason:
+        raise ValueError(f'meta nominal: {reason}')
+    lines = [f'fivebar_sweep: {FORMAT_VERSION}']
+    if mode is not None:
+        lines.append(f'mode: {mode}')
+    lines.append(f'nominal_home_position: {_fmt(nominal.home)}')
+    lines.append(f'nominal_link_lengths: {_fmt(nominal.link_lengths)}')
+    if not nominal.symmetric:
+        lines.append('nominal_link_lengths_extended: '
+                     f'{_fmt([nominal.e, nominal.l11, nominal.l12, nominal.l21, nominal.l22])}')
+    lines.append(f'zero_dq: {_fmt(np.asarray(meta.get("zero_dq", (0.0, 0.0))).reshape(2))}')
+    if meta.get('noise_sigma') is not None:
+        lines.append(f'noise_sigma: {_fmt(np.atleast_1d(meta["noise_sigma"]))}')
+    created = meta.get('created') or _dt.datetime.now(_dt.timezone.utc).isoformat(
+        timespec='seconds')
+    lines.append(f'created: {created}')
+    skip = {'mode', 'nominal', 'zero_dq', 'noise_sigma', 'created', 'nominal_source',
+            'fivebar_sweep'}
+    for key, value in meta.items():
+        if key in skip:
+            continue
+        if not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_]*', str(key)):
+            raise ValueError(f'meta key {key!r} is not an identifier')
+        text = str(value)
+        if '\n' in text or '\r' in text:
+            raise ValueError(f'meta value of {key} must be one line')
+        lines.append(f'{key}: {text}')
+    return ['# ' + line for line in lines]
+
+
+class SweepWriter:
+    """Write a sweep file row by row; every row is flushed and fsynced as it is appended."""
+
+    def __init__(self, path: str | os.PathLike, meta: dict) -> None:
+        self.path = Path(path)
+        head = _meta_lines(meta)
+        self.n_rows = 0
+        self._file = open(self.path, 'w', encoding='utf-8', newline='\n')
+        self._write('\n'.join(head + [','.join(COLUMNS)]) + '\n')
+
+    def _write(self, text: str) -> None:
+        self._file.write(text)
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def append(self, index: int, target_xy: Sequence[float], dq: Sequence[float],
+               meas_xy: Sequence[float], std_xy: Sequence[float], n_samples: int) -> None:
+        """Write one measured point (SI); ValueError for wrong sizes or non-finite values."""
+        if self._file.closed:
+            raise ValueError('the sweep file is closed')
+        vals = []
+        for name, v in (('target_xy', target_xy), ('dq', dq), ('meas_xy', meas_xy),
+                        ('std_xy', std_xy)):
+            a = np.asarray(v, dtype=float).ravel()
+            if a.size != 2 or not np.all(np.isfinite(a)):
+                raise ValueError(f'{name} must be two finite numbers')
+            vals.append(a)
+        if np.any(vals[3] < 0):
+            raise ValueError('std_xy must not be negative')
+        if int(n_samples) != n_samples or n_samples < 1:
+            raise ValueError('n_samples must be a positive integer')
+        row = [str(int(index))] + [repr(float(v)) for a in vals for v in a] + [str(int(n_samples))]
+        self._write(','.join(row) + '\n')
+        self.n_rows += 1
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self._file.close()
+
+    def __enter__(self) -> 'SweepWriter':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def write_sweep(path: str | os.PathLike, sweep: Sweep) -> None:
+    """Write a whole Sweep (tests, study, tools)."""
+    with SweepWriter(path, sweep.meta) as w:
+        for i in range(sweep.n_points):
+            w.append(sweep.index[i], sweep.targets[i], sweep.dq[i], sweep.meas[i], sweep.std[i],
+                     sweep.n_samples[i])
+
+
+def read_sweep(path: str | os.PathLike) -> Sweep:
+    """Read and check a sweep file; SweepFileError (one line) for anything wrong with it."""
+    name = str(path)
+    try:
+        with open(path, 'rb') as f:
+            raw = f.read()
+    except OSError as exc:
+        raise SweepFileError(f'{name}: cannot read: {exc.strerror or exc}') from None
+    try:
+        text = raw.decode('utf-8-sig')
+    except UnicodeDecodeError:
+        raise SweepFileError(f'{name}: not a UTF-8 text file') from None
+    return parse_sweep(text, name)
+
+
+def _parse_meta(key: str, value: str, meta: dict, where: str) -> None:
+    def floats(count: Sequence[int]) -> list[float]:
+        try:
+            vals = _floats(value)
+        except ValueError:
+            raise SweepFileError(f'{where}: {key} must be numbers, got {value!r}') from None
+        if len(vals) not in count or not all(math.isfinite(v) for v in vals):
+            want = ' or '.join(str(c) for c in count)
+            raise SweepFileError(f'{where}: {key} must be {want} finite numbers, got {value!r}')
+        return vals
+
+    if key == 'fivebar_sweep':
+        if value != FORMAT_VERSION:
+            raise SweepFileError(f'{where}: unsupported sweep format {value!r} '
+                                 f'(this reader knows {FORMAT_VERSION})')
+        meta[key] = value
+    elif key == 'mode':
+        if value not in meas_eq.MODES:
+            raise SweepFileError(f'{where}: mode must be one of {", ".join(meas_eq.MODES)}, '
+                                 f'got {value!r}')
+        meta[key] = value
+    elif key == 'nominal_home_position':
+        vals = floats((2,))
+        if max(abs(v) for v in vals) > 2 * math.pi:
+            raise SweepFileError(f'{where}: {key} must be in rad (|value| <= 2 pi)')
+        meta[key] = vals
+    elif key in ('nominal_link_lengths', 'nominal_link_lengths_extended'):
+        vals = floats((3,) if key == 'nominal_link_lengths' else (5,))
+        if min(vals) <= 0:
+            raise SweepFileError(f'{where}: {key} must be positive')
+        if max(vals) > MAX_LENGTH:
+            raise SweepFileError(f'{where}: {key} must be in m, got {value!r} (mm?)')
+        meta[key] = vals
+    elif key == 'zero_dq':
+        meta[key] = np.array(floats((2,)))
+    elif key == 'noise_sigma':
+        vals = floats((1, 2))
+        if min(vals) < 0:
+            raise SweepFileError(f'{where}: noise_sigma must not be negative')
+        meta[key] = np.broadcast_to(np.array(vals), (2,)).copy()
+    else:
+        meta[key] = value
+
+
+def _nominal(meta: dict, name: str) -> kin.FiveBarParams:
+    home = meta.pop('nominal_home_position', None)
+    lengths = meta.pop('nominal_link_lengths', None)
+    ext = meta.pop('nominal_link_lengths_extended', None)
+    meta['nominal_source'] = 'file' if (home or lengths or ext) else 'default'
+    p = kin.NOMINAL
+    if home is not None:
+        p = p.with_home(home)
+    if lengths is not None:
+        p = p.with_lengths(lengths)
+    if ext is not None:
+        p = kin.FiveBarParams(p.theta10, p.theta20, *ext)
+    reason = p.validate()
+    if reason:
+        raise SweepFileError(f'{name}: nominal parameters: {reason}')
+    return p
+
+
+def parse_sweep(text: str, name: str = '<sweep>') -> Sweep:
+    """Parse the text of a sweep file (see read_sweep)."""
+    if not isinstance(text, str):
+        raise SweepFileError(f'{name}: not text')
+    lines = text.splitlines()
+    meta: dict = {}
+    lineno = 0
+    header = None
+    for lineno, line in enumerate(lines, 1):
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith('#'):
+            if header is not None:
+                continue        # a comment among the rows carries no meta
+            if s == '#':
+                continue
+            m = _META_LINE.match(s)
+            if not m:
+                raise SweepFileError(f'{name}:{lineno}: meta lines must read "# key: value"')
+            key, value = m.group(1), m.group(2)
+            if key in meta:
+                raise SweepFileError(f'{name}:{lineno}: meta key {key} given twice')
+            _parse_meta(key, value, meta, f'{name}:{lineno}')
+            continue
+        if header is None:
+            header = [c.strip() for c in s.split(',')]
+            header_line = lineno
+            break
+    if header is None:
+        raise SweepFileError(f'{name}: no header line ({",".join(COLUMNS)})')
+    if len(set(header)) != len(header):
+        raise SweepFileError(f'{name}:{header_line}: duplicate column names in the header')
+    missing = [c for c in COLUMNS if c not in header]
+    if missing:
+        raise SweepFileError(f'{name}:{header_line}: missing column(s) {", ".join(missing)}')
+    pos = [header.index(c) for c in COLUMNS]
+    width = len(header)
+    rows, linenos = [], []
+    for lineno in range(header_line + 1, len(lines) + 1):
+        s = lines[lineno - 1].strip()
+        if not s or s.startswith('#'):
+            continue
+        fields = s.split(',')
+        if len(fields) != width:
+            raise SweepFileError(f'{name}:{lineno}: expected {width} fields, got {len(fields)}')
+        try:
+            vals = [float(fields[i]) for i in pos]
+        except ValueError:
+            bad = next(c for c, i in zip(COLUMNS, pos) if not _is_float(fields[i]))
+            raise SweepFileError(f'{name}:{lineno}: {bad} is not a number: '
+                                 f'{fields[header.index(bad)].strip()!r}') from None
+        for c, v in zip(COLUMNS, vals):
+            if not math.isfinite(v):
+                raise SweepFileError(f'{name}:{lineno}: {c} is not finite ({v})')
+        rows.append(vals)
+        linenos.append(lineno)
+    if len(rows) < MIN_POINTS:
+        raise SweepFileError(f'{name}: too few points: {len(rows)} (at least {MIN_POINTS})')
+    a = np.array(rows)
+    for col, label in ((0, 'index'), (9, 'n_samples')):
+        v = a[:, col]
+        bad = np.flatnonzero((v != np.round(v)) | (v < (0 if col == 0 else 1)) | (v > 2 ** 53))
+        if bad.size:
+            want = 'a non-negative integer' if col == 0 else 'a positive integer'
+            raise SweepFileError(f'{name}:{linenos[bad[0]]}: {label} must be {want}, '
+                                 f'got {v[bad[0]]:g}')
+    neg = np.flatnonzero((a[:, 7:9] < 0).any(axis=1))
+    if neg.size:
+        raise SweepFileError(f'{name}:{linenos[neg[0]]}: std must not be negative')
+    index = a[:, 0].astype(np.int64)
+    _check_duplicates(index, a[:, 1:3], linenos, name)
+    nominal = _nominal(meta, name)
+    meta['nominal'] = nominal
+    sweep = Sweep(a[:, 1:3], a[:, 3:5], a[:, 5:7], a[:, 7:9], a[:, 9].astype(np.int64), index,
+                  meta)
+    _check_reach(sweep, linenos, name)
+    return sweep
+
+
+def _is_float(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_duplicates(index: np.ndarray, targets: np.ndarray, linenos: list[int],
+                      name: str) -> None:
+    order = np.argsort(index, kind='stable')
+    same = np.flatnonzero(np.diff(index[order]) == 0)
+    if same.size:
+        i, j = order[same[0]], order[same[0] + 1]
+        raise SweepFileError(f'{name}:{linenos[j]}: duplicated point: index {index[i]} also on '
+                             f'line {linenos[i]}')
+    # sort by x then compare neighbours within the tolerance; exact enough for grid sweeps
+    with np.errstate(all='ignore'):
+        key = np.round(targets / DUPLICATE_TOL)
+        order = np.lexsort((key[:, 1], key[:, 0]))
+        d = np.all(np.abs(np.diff(targets[order], axis=0)) <= DUPLICATE_TOL, axis=1)
+    if np.any(d):
+        k = int(np.flatnonzero(d)[0])
+        i, j = sorted((int(order[k]), int(order[k + 1])))
+        t = targets[i] * 1e3
+        raise SweepFileError(f'{name}:{linenos[j]}: duplicated point: target ({t[0]:.6f}, '
+                             f'{t[1]:.6f}) mm also on line {linenos[i]}')
+
+
+def _check_reach(sweep: Sweep, linenos: list[int], name: str) -> None:
+    p = sweep.nominal
+    with np.errstate(all='ignore'):
+        ik = kin.inverse(sweep.targets, p)
+        fk = kin.forward(p.home + sweep.dq, p)
+    bad = np.flatnonzero((ik.status == kin.UNREACHABLE) | (fk.status == kin.UNREACHABLE))
+    if bad.size:
+        i = int(bad[0])
+        what = 'target' if ik.status[i] == kin.UNREACHABLE else 'joint increments dq'
+        t = sweep.targets[i] * 1e3
+        raise SweepFileError(f'{name}:{linenos[i]}: unreachable point: the {what} of index '
+                             f'{sweep.index[i]} (target ({t[0]:.3f}, {t[1]:.3f}) mm) are out of '
+                             f'reach of the nominal model')
