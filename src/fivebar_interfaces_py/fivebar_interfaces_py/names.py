@@ -64,6 +64,7 @@ P_INDEX_MARGIN = 'index_margin'          # double, rad: switch this close to an 
 P_REFUSE_INDEX_RISK = 'refuse_index_risk'  # bool: refuse homing (true) or warn (false)
 P_SIM_PROFILE = 'sim_profile'            # string: simulation profile name or YAML path
 P_SIM_SEED = 'sim_seed'                  # int
+P_HOMING_VELOCITY = 'homing_velocity'    # double, rad/s
 
 # Interferometer parameters
 P_MODE = 'mode'                          # 'displacement' | 'absolute'
@@ -72,5 +73,49 @@ P_RESOLUTION = 'resolution'              # double, m
 P_MISALIGNMENT = 'beam_misalignment'     # double, rad
 P_RATE = 'rate'                          # double, Hz
 P_BEAM_INTERRUPTED = 'beam_interrupted'  # bool (fault injection)
+P_SEED = 'seed'                          # int: noise seed, -1 = fresh entropy
 
 MODES = ('displacement', 'absolute')
+
+# Calibration node parameters (SI; units and ranges in fivebar_calibration.settings)
+P_CAL_PLAN = 'plan'                      # 'grid' | 'list' | 'optimal'
+P_CAL_GRID_SIZE = 'grid_size'            # int, points per side
+P_CAL_HALF_WIDTH = 'half_width'          # double, m
+P_CAL_GRID_CENTER = 'grid_center'        # double[0 or 2], m ([] = nominal home point)
+P_CAL_POINTS = 'points'                  # double[2N], m (plan 'list')
+P_CAL_OPTIMAL_COUNT = 'optimal_count'    # int (plan 'optimal')
+P_CAL_SAMPLES = 'samples_per_point'      # int
+P_CAL_OUTLIER_K = 'outlier_mad_k'        # double, robust sigmas (0 = off)
+P_CAL_MAX_READING = 'max_reading'        # double, m: larger readings are implausible
+P_CAL_SETTLE_TIME = 'settle_time'        # double, s (robot time)
+P_CAL_SENSOR_LATENCY = 'sensor_latency'  # double, s (wall): measurement chain latency
+P_CAL_POINT_TIMEOUT = 'point_timeout'    # double, s (wall)
+P_CAL_SAMPLE_TIMEOUT = 'sample_timeout'  # double, s (wall)
+P_CAL_HOME_TIMEOUT = 'home_timeout'      # double, s (wall)
+P_CAL_SERVICE_TIMEOUT = 'service_timeout'  # double, s (wall)
+P_CAL_DISCOVERY_TIMEOUT = 'discovery_timeout'  # double, s (wall)
+P_CAL_ARRIVAL_TOL = 'arrival_tolerance'  # double, rad
+P_CAL_SINGULARITY_MARGIN = 'singularity_margin'  # double, |sin|
+P_CAL_METHOD = 'method'                  # 'nlr' | 'iterative' | 'both'
+P_CAL_PARAM_SET = 'param_set'            # 'home' | 'home+lengths' | 'extended'
+P_CAL_ROBUST = 'robust'                  # bool
+P_CAL_WEIGHTED = 'weighted'              # bool
+P_CAL_MODE = 'mode'                      # MODES; must match the interferometer's
+P_CAL_ADOPT = 'adopt'                    # bool
+P_CAL_VERIFY = 'verify'                  # bool
+P_CAL_VERIFY_POINTS = 'verify_points'    # int
+P_CAL_VERIFY_LIST = 'verify_list'        # double[2M], m
+P_CAL_OUTPUT_DIR = 'output_dir'          # string ('' = $ROS_HOME/fivebar_calibration[/ns])
+P_CAL_PLOTS = 'plots'                    # bool
+P_CAL_DRIVER_NODE = 'driver_node'        # string (read only)
+P_CAL_INTERFEROMETER_NODE = 'interferometer_node'  # string (read only)
+P_CAL_ID_HOME = 'identified_home_position'  # double[2], rad (output)
+P_CAL_ID_LENGTHS = 'identified_link_lengths'  # double[3], m (output)
+P_CAL_ID_LENGTHS_EXT = 'identified_link_lengths_extended'  # double[5] or [], m (output)
+
+# Keys of the calibration node's ~/progress (DiagnosticStatus values)
+CAL_KEY_STATE = 'state'                  # idle|preparing|homing|...|done|failed|cancelled
+CAL_KEY_POINT = 'point'                  # points measured so far
+CAL_KEY_TOTAL = 'total'                  # points to measure (sweep + verification before/after)
+CAL_KEY_ETA = 'eta_s'                    # s, estimated wall time left
+CAL_KEY_RUNNING = 'running'              # true|false

@@ -1,0 +1,210 @@
+"""The calibration report for people: the paper's Table III analogue, in text and Markdown.
+
+Pure Python/numpy (no rclpy). Everything here reads the result dictionary the calibration node
+publishes on ``~/result`` and writes to report.json (SI: m, rad, m^2); only the text shows mm,
+mm^2 and µm. Also the position-error statistics the node computes itself (verification points)
+and the reading errors behind the plots.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from fivebar_interfaces_py import kinematics, measurement
+from fivebar_interfaces_py.kinematics import FiveBarParams
+
+MM = 1e3
+UM = 1e6
+
+#: Display of identified parameters: name -> (label, scale, unit).
+PARAM_DISPLAY = {
+    'theta10': ('theta10', 1.0, 'rad'),
+    'theta20': ('theta20', 1.0, 'rad'),
+    'e': ('e', MM, 'mm'),
+    'l1': ('l1', MM, 'mm'),
+    'l2': ('l2', MM, 'mm'),
+    'l11': ('l11', MM, 'mm'),
+    'l12': ('l12', MM, 'mm'),
+    'l21': ('l21', MM, 'mm'),
+    'l22': ('l22', MM, 'mm'),
+    'rotation': ('rotation', 1.0, 'rad'),
+    'frame_rotation': ('rotation', 1.0, 'rad'),
+}
+
+
+def error_stats(errors: Sequence[float] | np.ndarray) -> dict[str, float]:
+    """mean, max, variance (n-1, as MATLAB's var and Table III), rms of error norms (m, m^2)."""
+    e = np.asarray(errors, dtype=float).reshape(-1)
+    if e.size == 0:
+        return {'mean': math.nan, 'max': math.nan, 'variance': math.nan, 'rms': math.nan, 'n': 0}
+    return {
+        'mean': float(np.mean(e)), 'max': float(np.max(e)),
+        'variance': float(np.var(e, ddof=1)) if e.size > 1 else 0.0,
+        'rms': float(np.sqrt(np.mean(e * e))), 'n': int(e.size),
+    }
+
+
+def predicted_readings(dq: np.ndarray, params: FiveBarParams, mode: str,
+                       zero_dq: Sequence[float] = (0.0, 0.0), rotation: float = 0.0) -> np.ndarray:
+    """Readings (N, 2) m the model expects at joint increments dq (N, 2) from the home index."""
+    dq = np.atleast_2d(np.asarray(dq, dtype=float))
+    c = kinematics.forward(params.home[None, :] + dq, params).values
+    zero = kinematics.forward(params.home + np.asarray(zero_dq, dtype=float), params).values
+    return measurement.to_measurement_frame(c, mode, zero, rotation)
+
+
+def reading_errors(dq: np.ndarray, meas: np.ndarray, params: FiveBarParams, mode: str,
+                   zero_dq: Sequence[float] = (0.0, 0.0), rotation: float = 0.0) -> np.ndarray:
+    """Error vectors (N, 2) m: model prediction minus measured reading."""
+    return predicted_readings(dq, params, mode, zero_dq, rotation) - np.atleast_2d(meas)
+
+
+def measured_positions(meas: np.ndarray, mode: str, zero_point: Sequence[float],
+                       rotation: float = 0.0) -> np.ndarray:
+    """Base-frame positions (N, 2) m from readings: P = P_zero + R m (displacement), R m."""
+    m = np.atleast_2d(np.asarray(meas, dtype=float))
+    v = m @ measurement.rotation_matrix(rotation).T
+    if mode == measurement.DISPLACEMENT:
+        v = v + np.asarray(zero_point, dtype=float)[None, :]
+    return v
+
+
+def _f(value: Any, scale: float = 1.0, digits: int = 4) -> str:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return '-'
+    return '-' if not math.isfinite(v) else f'{v * scale:.{digits}f}'
+
+
+def _vec(values: Any, scale: float = 1.0, digits: int = 6) -> str:
+    if values is None:
+        return '-'
+    return ', '.join(_f(v, scale, digits) for v in values)
+
+
+def _stats_row(label: str, home: Any, stats: Mapping[str, Any] | None) -> list[str]:
+    s = stats or {}
+    return [label, _vec(home, 1.0, 6), _f(s.get('mean'), MM), _f(s.get('max'), MM),
+            _f(s.get('variance'), MM * MM, 6), _f(s.get('rms'), MM)]
+
+
+def table_rows(result: Mapping[str, Any]) -> list[list[str]]:
+    """Rows of the Table III analogue: model, home (rad), mean/max (mm), variance (mm^2), RMS."""
+    nominal = result.get('nominal', {})
+    identified = result.get('identified', {})
+    sweep = result.get('sweep_errors', {})
+    rows = [['model', 'home theta1, theta2 (rad)', 'mean (mm)', 'max (mm)', 'variance (mm^2)',
+             'RMS (mm)']]
+    rows.append(_stats_row('before (nominal)', nominal.get('home_position'), sweep.get('before')))
+    label = f'after ({result.get("method", "?")}, {result.get("param_set", "?")})'
+    rows.append(_stats_row(label, identified.get('home_position'), sweep.get('after')))
+    return rows
+
+
+def _columns(rows: list[list[str]]) -> str:
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return '\n'.join('  '.join(c.ljust(w) if i == 0 else c.rjust(w)
+                               for i, (c, w) in enumerate(zip(r, widths, strict=True))).rstrip()
+                     for r in rows)
+
+
+def parameter_rows(result: Mapping[str, Any]) -> list[list[str]]:
+    """Identified values with their 95 % intervals, in rad and mm."""
+    identified = result.get('identified', {})
+    ci = identified.get('ci95') or {}
+    values = dict(identified.get('values') or {})
+    if not values:
+        home = identified.get('home_position') or []
+        lengths = identified.get('link_lengths') or []
+        values.update(zip(('theta10', 'theta20'), home, strict=False))
+        values.update(zip(('e', 'l1', 'l2'), lengths, strict=False))
+    rows = [['parameter', 'value', '95 % interval', 'unit']]
+    for name, value in values.items():
+        label, scale, unit = PARAM_DISPLAY.get(name, (name, 1.0, ''))
+        interval = ci.get(name)
+        text = ('[' + ', '.join(_f(v, scale, 6) for v in interval) + ']'
+                if interval is not None and len(interval) == 2 else '-')
+        rows.append([label, _f(value, scale, 6), text, unit])
+    return rows
+
+
+def verification_lines(result: Mapping[str, Any]) -> list[str]:
+    ver = result.get('verification') or {}
+    if not ver:
+        return []
+    if ver.get('skipped'):
+        return [f'verification: skipped ({ver["skipped"]})']
+    before, after = ver.get('before') or {}, ver.get('after') or {}
+    floor = ver.get('noise_floor')
+    lines = [f'verification on {ver.get("points", 0)} held-out points, measured through the '
+             'driver (target_pose):']
+    lines.append(f'  before: mean {_f(before.get("mean"), MM)} mm, '
+                 f'max {_f(before.get("max"), MM)} mm   '
+                 f'after: mean {_f(after.get("mean"), MM)} mm, max {_f(after.get("max"), MM)} mm')
+    if floor is not None:
+        ratio = ver.get('ratio_to_floor')
+        lines.append(f'  noise floor of one averaged reading: {_f(floor, UM, 2)} µm; '
+                     f'after / floor = {_f(ratio, 1.0, 2)}')
+    return lines
+
+
+def table_text(result: Mapping[str, Any]) -> str:
+    """Plain-text report: header line, Table III analogue, parameters, verification, files."""
+    head = (f'fivebar calibration of {result.get("driver", "?")}: {result.get("points", 0)} points'
+            f' ({result.get("plan", "?")}), {result.get("mode", "?")} mode, method '
+            f'{result.get("method", "?")}, parameters {result.get("param_set", "?")}')
+    out = [head]
+    if not result.get('success'):
+        out.append(f'FAILED: {result.get("message", "unknown reason")}')
+    if result.get('sweep_errors'):
+        out += ['', 'position error on the sweep points (Table III analogue):',
+                _columns(table_rows(result))]
+    if result.get('identified'):
+        out += ['', 'identified values:', _columns(parameter_rows(result))]
+    ver = verification_lines(result)
+    if ver:
+        out += [''] + ver
+    if result.get('adopted'):
+        out += ['', f'adopted by {result.get("driver", "the driver")}']
+    files = result.get('files') or {}
+    if files:
+        out += ['', 'files:'] + [f'  {k}: {v}' for k, v in files.items()]
+    return '\n'.join(out) + '\n'
+
+
+def _md_table(rows: list[list[str]]) -> str:
+    lines = ['| ' + ' | '.join(rows[0]) + ' |', '|' + '---|' * len(rows[0])]
+    lines += ['| ' + ' | '.join(r) + ' |' for r in rows[1:]]
+    return '\n'.join(lines)
+
+
+def markdown(result: Mapping[str, Any], plots: Mapping[str, str] | None = None) -> str:
+    """report.md: the same content with provenance and the plots."""
+    prov = result.get('provenance') or {}
+    out = ['# fivebar calibration report', '']
+    out.append(f'- result: **{"success" if result.get("success") else "failed"}** — '
+               f'{result.get("message", "")}')
+    for key in ('driver', 'interferometer', 'plan', 'points', 'mode', 'method', 'param_set'):
+        if key in result:
+            out.append(f'- {key}: {result[key]}')
+    for key in ('date', 'git_commit', 'config_hash', 'noise_sigma_estimate'):
+        if key in prov:
+            value = prov[key]
+            if key == 'noise_sigma_estimate' and value is not None:
+                value = f'{_vec(value, UM, 3)} µm per axis (pooled sample std)'
+            out.append(f'- {key}: {value}')
+    if result.get('sweep_errors'):
+        out += ['', '## Position error on the sweep points (Table III analogue)', '',
+                _md_table(table_rows(result))]
+    if result.get('identified'):
+        out += ['', '## Identified values', '', _md_table(parameter_rows(result))]
+    ver = verification_lines(result)
+    if ver:
+        out += ['', '## Verification', ''] + [line.strip() for line in ver]
+    for title, path in (plots or {}).items():
+        out += ['', f'## {title}', '', f'![{title}]({path})']
+    return '\n'.join(out) + '\n'

@@ -1,0 +1,219 @@
+"""The calibration node's settings: every parameter with its default, unit, range and check.
+
+Pure Python (no rclpy): the node declares its parameters from ``PARAMETERS`` (a descriptor each,
+with the unit in the description and a range where one fits), validates writes with ``check``
+(one-line reasons, no side effects) and turns the accepted values into a ``Settings`` snapshot
+that a run reads once at its start, so a write during a run never changes that run.
+Defaults here equal src/fivebar_calibration/config/calibration.yaml (a test keeps them equal).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any, Mapping, Sequence
+
+from fivebar_calibration.sweep_plan import PLAN_KINDS, PlanSpec
+from fivebar_interfaces_py import names
+
+METHODS = ('nlr', 'iterative', 'both')
+PARAM_SETS = ('home', 'home+lengths', 'extended')
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One parameter: default (its type is the parameter's), unit, description, limits."""
+
+    default: Any
+    unit: str
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: Sequence[str] = ()
+    read_only: bool = False
+    length: Sequence[int] = ()   # allowed lengths of an array parameter ((): any)
+    output: bool = False         # written by the node itself; writes from outside are refused
+
+
+PARAMETERS: dict[str, Spec] = {
+    names.P_CAL_PLAN: Spec('grid', '', 'sweep points: grid (n x n around the home point), '
+                           'list (points), optimal (optimal_count of the grid, pose selection)',
+                           choices=PLAN_KINDS),
+    names.P_CAL_GRID_SIZE: Spec(7, 'points per side', 'grid points per side (n x n)', 1, 50),
+    names.P_CAL_HALF_WIDTH: Spec(0.025, 'm', 'half width of the square grid', 1e-4, 0.2),
+    names.P_CAL_GRID_CENTER: Spec([], 'm', 'grid centre x, y in fivebar_base; [] = nominal home '
+                                  'point', length=(0, 2)),
+    names.P_CAL_POINTS: Spec([], 'm', 'plan "list": flat x0, y0, x1, y1, ... in fivebar_base'),
+    names.P_CAL_OPTIMAL_COUNT: Spec(16, 'points', 'plan "optimal": points chosen of the grid',
+                                    1, 2500),
+    names.P_CAL_SAMPLES: Spec(50, 'samples', 'valid interferometer samples averaged per point',
+                              1, 100000),
+    names.P_CAL_OUTLIER_K: Spec(5.0, 'robust sigmas', 'MAD outlier test per axis (0 = off)', 0.0,
+                                1e3),
+    names.P_CAL_MAX_READING: Spec(1.0, 'm', 'readings larger than this in magnitude are '
+                                  'implausible and dropped', 1e-6, 1e3),
+    names.P_CAL_SETTLE_TIME: Spec(0.2, 's', 'wait after arrival before sampling, in robot time '
+                                  "(divided by the driver's time_scale when it has one)", 0.0,
+                                  60.0),
+    names.P_CAL_SENSOR_LATENCY: Spec(0.005, 's', 'extra wall time after settling before '
+                                     "samples count (the measurement chain's latency)", 0.0,
+                                     10.0),
+    names.P_CAL_POINT_TIMEOUT: Spec(30.0, 's', 'wall time allowed per point (move, settle, '
+                                    'samples) before the calibration fails', 0.01, 3600.0),
+    names.P_CAL_SAMPLE_TIMEOUT: Spec(1.0, 's', 'wall time without a valid sample before the '
+                                     'interferometer counts as lost', 0.01, 600.0),
+    names.P_CAL_HOME_TIMEOUT: Spec(120.0, 's', 'wall time allowed for the driver to home', 0.1,
+                                   3600.0),
+    names.P_CAL_SERVICE_TIMEOUT: Spec(5.0, 's', 'wall time allowed for a service answer', 0.01,
+                                      600.0),
+    names.P_CAL_DISCOVERY_TIMEOUT: Spec(3.0, 's', 'wall time allowed to find the driver and '
+                                        'the interferometer when a calibration starts', 0.0,
+                                        600.0),
+    names.P_CAL_ARRIVAL_TOL: Spec(1e-5, 'rad', 'arrival: joint_states within this of the target '
+                                  '(at least 1.5 encoder counts) and velocity 0', 1e-9, 0.1),
+    names.P_CAL_SINGULARITY_MARGIN: Spec(0.1, '|sin|', 'plan check: points closer to a '
+                                         "singularity are refused (the driver's margin when "
+                                         'larger)', 0.0, 1.0),
+    names.P_CAL_METHOD: Spec('nlr', '', 'identification method: nlr (regression), iterative '
+                             '(paper III.A), both (adopts nlr)', choices=METHODS),
+    names.P_CAL_PARAM_SET: Spec('home+lengths', '', 'identified parameters: home, home+lengths '
+                                '(e, l1, l2), extended (a length per link, frame rotation)',
+                                choices=PARAM_SETS),
+    names.P_CAL_ROBUST: Spec(False, '', 'robust loss in the regression (outliers)'),
+    names.P_CAL_WEIGHTED: Spec(True, '', 'weight rows by their measured sample std'),
+    names.P_CAL_MODE: Spec('displacement', '', 'measurement model; must match the '
+                           "interferometer's mode", choices=names.MODES),
+    names.P_CAL_ADOPT: Spec(True, '', 'set the identified values on the driver (atomically)'),
+    names.P_CAL_VERIFY: Spec(True, '', 'measure held-out points before and after adoption'),
+    names.P_CAL_VERIFY_POINTS: Spec(9, 'points', 'held-out points at grid cell centres (0 = '
+                                    'none)', 0, 2500),
+    names.P_CAL_VERIFY_LIST: Spec([], 'm', 'explicit held-out points, flat x0, y0, ... '
+                                  '(overrides verify_points)'),
+    names.P_CAL_OUTPUT_DIR: Spec('', 'path', 'output folder; "" = $ROS_HOME/fivebar_calibration'
+                                 '[/namespace] (ROS_HOME defaults to ~/.ros)'),
+    names.P_CAL_PLOTS: Spec(True, '', 'write the PNG plots after a successful run'),
+    names.P_CAL_DRIVER_NODE: Spec(names.DRIVER_NODE, 'node name', 'the driver, relative to this '
+                                  "node's namespace or absolute", read_only=True),
+    names.P_CAL_INTERFEROMETER_NODE: Spec(names.INTERFEROMETER_NODE, 'node name',
+                                          "the interferometer, relative to this node's "
+                                          'namespace or absolute', read_only=True),
+    names.P_CAL_ID_HOME: Spec([], 'rad', 'output: identified home_position (theta10, theta20)',
+                              output=True),
+    names.P_CAL_ID_LENGTHS: Spec([], 'm', 'output: identified link_lengths (e, l1, l2)',
+                                 output=True),
+    names.P_CAL_ID_LENGTHS_EXT: Spec([], 'm', 'output: identified link_lengths_extended (e, l11, '
+                                     'l12, l21, l22), [] unless param_set is extended',
+                                     output=True),
+}
+
+
+def description(spec: Spec) -> str:
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    choices = f' (one of: {", ".join(spec.choices)})' if spec.choices else ''
+    return spec.description + unit + choices
+
+
+def check(name: str, value: Any) -> str | None:
+    """One-line reason why ``value`` is not acceptable for ``name``, or None (unknown: None)."""
+    spec = PARAMETERS.get(name)
+    if spec is None:
+        return None
+    d = spec.default
+    if isinstance(d, bool):
+        return None if isinstance(value, bool) else f'{name} must be true or false'
+    if isinstance(d, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            return f'{name} must be an integer'
+    elif isinstance(d, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f'{name} must be a number'
+        if not math.isfinite(float(value)):
+            return f'{name} must be finite'
+    elif isinstance(d, str):
+        if not isinstance(value, str):
+            return f'{name} must be a string'
+        if spec.choices and value not in spec.choices:
+            return f'{name} must be one of {", ".join(spec.choices)}, got {value!r}'
+        return None
+    elif isinstance(d, list):
+        try:
+            values = [float(v) for v in value]
+        except (TypeError, ValueError):
+            return f'{name} must be a list of numbers'
+        if not all(math.isfinite(v) for v in values):
+            return f'{name} must be finite'
+        if spec.length and len(values) not in spec.length:
+            allowed = ' or '.join(str(n) for n in spec.length)
+            return f'{name} needs {allowed} values, got {len(values)}'
+        if name in (names.P_CAL_POINTS, names.P_CAL_VERIFY_LIST) and len(values) % 2:
+            return f'{name} needs x, y pairs, got {len(values)} values'
+        return None
+    v = float(value)
+    if spec.lo is not None and v < spec.lo or spec.hi is not None and v > spec.hi:
+        return f'{name} must be in [{spec.lo:g}, {spec.hi:g}] {spec.unit}, got {value}'.rstrip()
+    return None
+
+
+@dataclass(frozen=True)
+class Settings:
+    """A run's snapshot of the parameters (SI)."""
+
+    plan: str = 'grid'
+    grid_size: int = 7
+    half_width: float = 0.025
+    grid_center: tuple = ()
+    points: tuple = ()
+    optimal_count: int = 16
+    samples_per_point: int = 50
+    outlier_mad_k: float = 5.0
+    max_reading: float = 1.0
+    settle_time: float = 0.2
+    sensor_latency: float = 0.005
+    point_timeout: float = 30.0
+    sample_timeout: float = 1.0
+    home_timeout: float = 120.0
+    service_timeout: float = 5.0
+    discovery_timeout: float = 3.0
+    arrival_tolerance: float = 1e-5
+    singularity_margin: float = 0.1
+    method: str = 'nlr'
+    param_set: str = 'home+lengths'
+    robust: bool = False
+    weighted: bool = True
+    mode: str = 'displacement'
+    adopt: bool = True
+    verify: bool = True
+    verify_points: int = 9
+    verify_list: tuple = ()
+    output_dir: str = ''
+    plots: bool = True
+    driver_node: str = names.DRIVER_NODE
+    interferometer_node: str = names.INTERFEROMETER_NODE
+
+    @classmethod
+    def from_params(cls, values: Mapping[str, Any]) -> Settings:
+        known = {f.name for f in fields(cls)}
+        kw = {}
+        for name, value in values.items():
+            attr = ATTRIBUTE.get(name, name)
+            if attr in known:
+                kw[attr] = tuple(float(v) for v in value) if isinstance(value, (list, tuple)) \
+                    else value
+        return cls(**kw)
+
+    def plan_spec(self) -> PlanSpec:
+        return PlanSpec(self.plan, self.grid_size, self.half_width, self.grid_center,
+                        self.points, self.optimal_count, self.verify_points if self.verify else 0,
+                        self.verify_list if self.verify else ())
+
+    def as_dict(self) -> dict[str, Any]:
+        return {f.name: (list(getattr(self, f.name)) if isinstance(getattr(self, f.name), tuple)
+                         else getattr(self, f.name)) for f in fields(self)}
+
+
+#: Parameter name -> Settings attribute where they differ.
+ATTRIBUTE = {
+    names.P_CAL_SAMPLES: 'samples_per_point',
+    names.P_CAL_OUTLIER_K: 'outlier_mad_k',
+    names.P_CAL_MAX_READING: 'max_reading',
+}

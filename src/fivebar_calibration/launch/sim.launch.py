@@ -1,0 +1,49 @@
+"""The simulated rig and the calibration node, as scripts/run brings them up (for launch_ros).
+
+    ros2 launch fivebar_calibration sim.launch.py [namespace:=/robot1] [time_scale:=10.0]
+    ros2 service call /fivebar_calibration/start std_srvs/srv/Trigger
+
+Driver (truth: the paper's experiment), interferometer (sigma 0.01 mm per axis, displacement
+mode, 1 kHz) and the calibration node, each in its own process, with the same parameters as
+scripts/run. Unlike scripts/run it does not start a calibration: call ``~/start``.
+"""
+
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
+
+
+def generate_launch_description() -> LaunchDescription:
+    driver_config = Path(get_package_share_directory('fivebar_driver')) / 'config'
+    cal_config = Path(get_package_share_directory('fivebar_calibration')) / 'config'
+    namespace = LaunchConfiguration('namespace')
+    time_scale = LaunchConfiguration('time_scale')
+    profile = LaunchConfiguration('sim_profile')
+    return LaunchDescription([
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='namespace of the rig, e.g. /robot1'),
+        DeclareLaunchArgument('time_scale', default_value='10.0',
+                              description='simulated seconds per wall second'),
+        DeclareLaunchArgument('sim_profile', default_value='paper_experiment',
+                              description='the true robot (share/fivebar_driver/config/'
+                                          'sim_profiles)'),
+        Node(package='fivebar_driver', executable='driver', name='fivebar_driver',
+             namespace=namespace, output='screen',
+             parameters=[str(driver_config / 'driver.yaml'), {
+                 'sim_profile': profile,
+                 'time_scale': ParameterValue(time_scale, value_type=float),
+                 'publish_rate': 500.0}]),
+        Node(package='fivebar_driver', executable='interferometer', name='interferometer',
+             namespace=namespace, output='screen',
+             parameters=[str(driver_config / 'interferometer.yaml'), {
+                 'mode': 'displacement', 'noise_sigma': [1.0e-5, 1.0e-5], 'rate': 1000.0}]),
+        Node(package='fivebar_calibration', executable='calibrate', name='fivebar_calibration',
+             namespace=namespace, output='screen',
+             parameters=[str(cal_config / 'calibration.yaml'), {
+                 'discovery_timeout': 30.0, 'sensor_latency': 0.02}]),
+    ])

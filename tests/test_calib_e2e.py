@@ -1,0 +1,279 @@
+"""The calibration end to end: driver, interferometer and calibration node as separate installed
+processes, the test a fourth (RosHarness). Simulated time runs fast (time_scale) and the grids
+are small where the point is orchestration; the accuracy figures live in bench/.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from fivebar_interfaces_py import conversions, names, qos
+from rosutil import executable, ros_env
+
+pytestmark = pytest.mark.ros
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config'
+CAL_CONFIG = ROOT / 'src' / 'fivebar_calibration' / 'config' / 'calibration.yaml'
+NOMINAL_HOME = [0.7853981633974483, 2.356194490192345]
+NOMINAL_LENGTHS = [0.025, 0.070, 0.100]
+TRUTH = {  # config/sim_profiles
+    'paper_experiment': ([0.734212, 2.420469], [0.024889896, 0.069854834, 0.099864719]),
+    'paper_simulation': ([0.6981317007977318, 2.443460952792061], [0.02497, 0.07003, 0.09997]),
+}
+
+
+def driver_args(profile: str = 'paper_experiment', time_scale: float = 200.0, rate: float = 500.0,
+                *extra: str) -> list[str]:
+    return ['--ros-args', '--params-file', str(CONFIG / 'driver.yaml'), '-p',
+            f'sim_profile:={profile}', '-p', f'time_scale:={time_scale}', '-p',
+            f'publish_rate:={rate}', '-p', 'sim_seed:=1', *extra]
+
+
+def interferometer_args(rate: float = 500.0, *extra: str) -> list[str]:
+    return ['--ros-args', '--params-file', str(CONFIG / 'interferometer.yaml'), '-p',
+            f'rate:={rate}', '-p', 'seed:=5', *extra]
+
+
+def calibration_args(out: Path | None, *extra: str) -> list[str]:
+    args = ['--ros-args', '--params-file', str(CAL_CONFIG), '-p', 'grid_size:=4', '-p',
+            'samples_per_point:=10', '-p', 'verify_points:=4', '-p', 'discovery_timeout:=15.0',
+            '-p', 'point_timeout:=20.0', '-p', 'sensor_latency:=0.02']
+    if out is not None:
+        args += ['-p', f'output_dir:={out}']
+    return [*args, *extra]
+
+
+class Calibration:
+    """Test-side view of one calibration node (and its rig) in namespace ``ns``."""
+
+    def __init__(self, ros, ns: str = ''):
+        self.ros, self.ns = ros, ns
+        self.node = f'{ns}/{names.CALIBRATION_NODE}'
+        self.driver = f'{ns}/{names.DRIVER_NODE}'
+        self.results = ros.subscribe(String, f'{self.node}/result', qos.LATCHED)
+        self.progress = ros.subscribe(DiagnosticStatus, f'{self.node}/progress', qos.LATCHED)
+        self.joints = ros.subscribe(JointState, f'{ns}/{names.JOINT_STATES}', qos.STATE)
+        self.status = ros.subscribe(DiagnosticStatus, f'{self.driver}/status', qos.LATCHED)
+
+    def start(self, timeout: float = 60.0):
+        return self.ros.call(Trigger, f'{self.node}/start', timeout=timeout)
+
+    def cancel(self):
+        return self.ros.call(Trigger, f'{self.node}/cancel')
+
+    def run_id(self, answer) -> str:
+        m = re.search(r'run (\S+?):', answer.message)
+        assert m, answer.message
+        return m.group(1)
+
+    def result(self, run: str, timeout: float = 120.0) -> dict:
+        def find():
+            for msg in list(self.results):
+                data = json.loads(msg.data)
+                if data.get('run') == run:
+                    return data
+            return None
+        return self.ros.wait(find, timeout, f'the result of run {run} on {self.node}/result')
+
+    def state(self) -> dict:
+        return conversions.diagnostic_values(self.progress[-1]) if self.progress else {}
+
+    def driver_params(self, *which: str) -> dict:
+        got = self.ros.get_parameters(self.driver, list(which or (names.P_HOME_POSITION,
+                                                                  names.P_LINK_LENGTHS)))
+        return {k: list(v) for k, v in got.items()}
+
+    def driver_state(self) -> str | None:
+        return conversions.diagnostic_values(self.status[-1]).get('state') if self.status \
+            else None
+
+
+def start_rig(spawn, ns: str = '', profile: str = 'paper_experiment', out: Path | None = None,
+              time_scale: float = 200.0, rate: float = 500.0, cal_extra=(), env=None):
+    ns_args = ['-r', f'__ns:={ns}'] if ns else []
+    drv = spawn('fivebar_driver', 'driver', *driver_args(profile, time_scale, rate, *ns_args))
+    spawn('fivebar_driver', 'interferometer', *interferometer_args(rate, *ns_args))
+    cal = spawn('fivebar_calibration', 'calibrate', *calibration_args(out, *ns_args, *cal_extra),
+                env=env)
+    return drv, cal
+
+
+def test_good_path_adopts_near_truth_values_writes_files_and_refuses_a_second_start(
+        spawn, ros, tmp_path):
+    out = tmp_path / 'out'
+    drv, cal_proc = start_rig(spawn, out=out)
+    cal = Calibration(ros)
+    answer = cal.start()
+    assert answer.success, answer.message
+    run = cal.run_id(answer)
+    assert '16 points (grid 4x4 +-25 mm), 4 held-out points' in answer.message
+    second = cal.start()
+    assert not second.success and second.message.startswith('already running')
+    result = cal.result(run)
+    assert result['success'], result['message']
+    assert result['state'] == 'done' and result['adopted']
+    assert cal.state()[names.CAL_KEY_STATE] == 'done'
+    assert cal.state()[names.CAL_KEY_RUNNING] == 'false'
+
+    # adopted on the driver, atomically both, and near the truth of paper_experiment
+    params = cal.driver_params()
+    home, lengths = params[names.P_HOME_POSITION], params[names.P_LINK_LENGTHS]
+    assert home == pytest.approx(result['identified']['home_position'], abs=0.0)
+    assert lengths == pytest.approx(result['identified']['link_lengths'], abs=0.0)
+    true_home, true_lengths = TRUTH['paper_experiment']
+    assert np.abs(np.subtract(home, true_home)).max() < 2e-3
+    assert np.abs(np.subtract(lengths, true_lengths)).max() < 3e-4
+    mine = ros.get_parameters(cal.node, [names.P_CAL_ID_HOME, names.P_CAL_ID_LENGTHS])
+    assert list(mine[names.P_CAL_ID_HOME]) == home
+    refused = ros.set_parameters(cal.node, {names.P_CAL_ID_HOME: [0.0, 0.0]})[0]
+    assert not refused.successful and 'output of the calibration' in refused.reason
+
+    # Table III shape: before about a millimetre, after near the noise floor
+    sweep = result['sweep_errors']
+    assert 0.5e-3 < sweep['before']['mean'] < 1.5e-3
+    assert sweep['after']['mean'] < 20e-6
+    ver = result['verification']
+    assert ver['points'] == 4 and ver['before']['mean'] > 0.3e-3
+    assert ver['after']['mean'] < 5 * ver['noise_floor']
+
+    # files: calibration.yaml (+ history), sweep CSV row per point, reports, plots
+    files = result['files']
+    assert Path(files['calibration_yaml']) == out / 'calibration.yaml'
+    assert Path(files['history_copy']).parent == out / 'history'
+    from fivebar_calibration.sweep_csv import read_sweep
+    sweep_file = read_sweep(files['sweep_csv'])
+    assert sweep_file.n_points == 16 and sweep_file.mode == 'displacement'
+    assert np.all(sweep_file.n_samples >= 10)
+    for key in ('report_md', 'report_json', 'plot_error_map', 'plot_residuals'):
+        assert Path(files[key]).is_file(), key
+    report = json.loads(Path(files['report_json']).read_text())
+    assert report['provenance']['config_hash'] and report['provenance']['git_commit']
+    assert (out / 'latest').resolve() == Path(files['report_json']).parent.resolve()
+    assert 'Traceback' not in cal_proc.log()
+
+    # the YAML loads back into a driver started afterwards and reproduces the adopted values
+    assert drv.stop() == 0
+    n_status = len(cal.status)
+    spawn('fivebar_driver', 'driver', *driver_args(
+        'paper_experiment', 200.0, 500.0, '-p', f'calibration_file:={files["calibration_yaml"]}'))
+    ros.wait(lambda: len(cal.status) > n_status, 30, 'the restarted driver status')
+    loaded = conversions.diagnostic_values(cal.status[-1])['calibration_file_status']
+    assert loaded.startswith('loaded'), loaded
+    got = ros.get_parameters(cal.driver, [names.P_HOME_POSITION, names.P_LINK_LENGTHS,
+                                          names.P_LINK_LENGTHS_EXTENDED])
+    assert list(got[names.P_HOME_POSITION]) == home
+    assert list(got[names.P_LINK_LENGTHS]) == lengths
+    assert len(got[names.P_LINK_LENGTHS_EXTENDED]) == 0
+
+
+def test_cancel_mid_sweep_stops_the_robot_adopts_nothing_and_the_node_is_ready_again(
+        spawn, ros, tmp_path):
+    out = tmp_path / 'out'
+    # slow enough to cancel in the middle: real time moves, 0.2 s settle per point
+    start_rig(spawn, out=out, time_scale=2.0, rate=200.0,
+              cal_extra=('-p', 'grid_size:=6', '-p', 'plots:=false'))
+    cal = Calibration(ros)
+    answer = cal.start()
+    assert answer.success, answer.message
+    run = cal.run_id(answer)
+    ros.wait(lambda: cal.state().get(names.CAL_KEY_STATE) == 'sweeping' and
+             int(cal.state().get(names.CAL_KEY_POINT, 0)) >= 2, 60, 'two points measured')
+    ros.wait(lambda: cal.driver_state() == 'moving', 30, 'the robot moving')
+    stop = cal.cancel()
+    assert stop.success and stop.message.startswith('cancelling')
+    result = cal.result(run)
+    assert not result['success'] and result['state'] == 'cancelled'
+    assert 'nothing adopted' in result['message'] and not result['adopted']
+    # the robot stops and stays stopped
+    ros.wait(lambda: cal.driver_state() == 'idle', 10, 'the driver idle after ~/stop')
+    ros.wait(lambda: cal.joints and max(abs(v) for v in cal.joints[-1].velocity) == 0.0, 10,
+             'velocity 0')
+    n = len(cal.joints)
+    ros.wait(lambda: len(cal.joints) > n + 20, 10, 'more joint states')
+    assert cal.joints[-1].position == cal.joints[n].position
+    assert cal.driver_params() == {names.P_HOME_POSITION: NOMINAL_HOME,
+                                   names.P_LINK_LENGTHS: NOMINAL_LENGTHS}
+    assert not (out / 'calibration.yaml').exists()
+    rows = Path(result['files']['sweep_csv']).read_text().splitlines()
+    assert len([r for r in rows if r[:1].isdigit()]) >= 2   # the rows measured are on disk
+    assert cal.cancel().message == 'no calibration is running'
+    # ready again: a new run is accepted (and cancelled at once to keep the test short)
+    again = cal.start()
+    assert again.success, again.message
+    cal.cancel()
+    assert cal.result(cal.run_id(again))['state'] == 'cancelled'
+
+
+def test_two_namespaced_rigs_calibrate_at_the_same_time(spawn, ros, tmp_path):
+    ros_home = tmp_path / 'ros_home'
+    extra = ('-p', 'grid_size:=4', '-p', 'samples_per_point:=5', '-p', 'verify_points:=1',
+             '-p', 'plots:=false')
+    rigs = {'/robot1': 'paper_experiment', '/robot2': 'paper_simulation'}
+    for ns, profile in rigs.items():
+        start_rig(spawn, ns, profile, None, 200.0, 200.0, extra, {'ROS_HOME': str(ros_home)})
+    cals = {ns: Calibration(ros, ns) for ns in rigs}
+    runs = {}
+    for ns, cal in cals.items():
+        answer = cal.start()
+        assert answer.success, answer.message
+        runs[ns] = cal.run_id(answer)
+    for ns, cal in cals.items():
+        result = cal.result(runs[ns])
+        assert result['success'], result['message']
+        assert result['driver'] == f'{ns}/fivebar_driver'
+        home = cal.driver_params()[names.P_HOME_POSITION]
+        assert np.abs(np.subtract(home, TRUTH[rigs[ns]][0])).max() < 3e-3, ns
+        # default output folder: $ROS_HOME/fivebar_calibration/<namespace>
+        yaml_path = ros_home / 'fivebar_calibration' / ns.strip('/') / 'calibration.yaml'
+        assert Path(result['files']['calibration_yaml']) == yaml_path
+        assert f'{ns}/fivebar_driver:' in yaml_path.read_text()
+
+
+def _calibrate_once(ros_domain, *args, timeout=120):
+    env = ros_env(ros_domain)
+    return subprocess.run([str(executable('fivebar_calibration', 'calibrate')), *args],
+                          capture_output=True, text=True, timeout=timeout, env=env,
+                          stdin=subprocess.DEVNULL)
+
+
+def test_calibrate_once_exit_codes_and_an_unreachable_grid_refused_before_motion(
+        spawn, ros, ros_domain, tmp_path):
+    help_ = _calibrate_once(ros_domain, '-h', timeout=30)
+    assert help_.returncode == 0 and help_.stdout.startswith('usage: calibrate')
+    bad = _calibrate_once(ros_domain, '--bogus', timeout=30)
+    assert bad.returncode == 2 and 'Traceback' not in bad.stderr
+
+    spawn('fivebar_driver', 'driver', *driver_args())
+    spawn('fivebar_driver', 'interferometer', *interferometer_args())
+    cal = Calibration(ros)
+    base = ['--once', '--wait', '30', '--ros-args', '--params-file', str(CAL_CONFIG), '-p',
+            f'output_dir:={tmp_path / "once"}', '-p', 'samples_per_point:=5', '-p',
+            'plots:=false']
+    refused = _calibrate_once(ros_domain, *base, '-p', 'half_width:=0.08')
+    assert refused.returncode == 1, refused.stderr
+    assert 'cannot be visited' in refused.stderr and 'out of reach' in refused.stderr
+    assert 'Traceback' not in refused.stderr
+    ros.wait(lambda: cal.driver_state(), 10, 'the driver status')
+    assert cal.driver_state() == 'unhomed'   # refused before any motion: not even homed
+
+    missing = _calibrate_once(ros_domain, '--once', '--wait', '1', '--ros-args', '-p',
+                              'driver_node:=nobody')
+    assert missing.returncode == 3 and 'not found' in missing.stderr
+
+    ok = _calibrate_once(ros_domain, *base, '-p', 'grid_size:=3', '-p', 'verify_points:=1',
+                         '-p', 'param_set:=home')
+    assert ok.returncode == 0, ok.stderr
+    assert 'Table III analogue' in ok.stdout and 'adopted by /fivebar_driver' in ok.stdout
+    assert 'Traceback' not in ok.stderr
+    assert cal.driver_params()[names.P_HOME_POSITION] != NOMINAL_HOME

@@ -1,0 +1,89 @@
+"""The report for people (Table III analogue) and the plots: pure, from a result dictionary."""
+
+import numpy as np
+import pytest
+
+from fivebar_calibration import plots, report
+from fivebar_interfaces_py import kinematics as kin
+from fivebar_interfaces_py import measurement
+
+TRUE = kin.FiveBarParams.from_lengths((0.734212, 2.420469), (0.024889896, 0.069854834,
+                                                             0.099864719))
+
+
+def result_dict():
+    return {
+        'success': True, 'message': 'calibrated', 'driver': '/fivebar_driver', 'points': 49,
+        'plan': 'grid 7x7 +-25 mm', 'mode': 'displacement', 'method': 'nlr',
+        'param_set': 'home+lengths',
+        'nominal': {'home_position': [0.785398, 2.356194], 'link_lengths': [0.025, 0.07, 0.1]},
+        'identified': {'home_position': [0.734212, 2.420469],
+                       'link_lengths': [0.024889896, 0.069854834, 0.099864719],
+                       'values': {'theta10': 0.734212, 'theta20': 2.420469, 'e': 0.024889896,
+                                  'l1': 0.069854834, 'l2': 0.099864719},
+                       'ci95': {'theta10': [0.7341, 0.7343], 'e': [0.02487, 0.02491]}},
+        'sweep_errors': {'before': {'mean': 0.95e-3, 'max': 1.82e-3, 'variance': 0.1664e-6,
+                                    'rms': 1.0e-3},
+                         'after': {'mean': 4e-6, 'max': 9e-6, 'variance': 4e-12, 'rms': 5e-6}},
+        'verification': {'points': 9, 'before': {'mean': 1e-3, 'max': 1.5e-3},
+                         'after': {'mean': 5e-6, 'max': 8e-6}, 'noise_floor': 4.2e-6,
+                         'ratio_to_floor': 1.19},
+        'adopted': True, 'files': {'calibration_yaml': '/x/calibration.yaml'},
+        'provenance': {'date': '2025-01-01T00:00:00+00:00', 'git_commit': 'abc',
+                       'config_hash': '0123', 'noise_sigma_estimate': [1e-5, 1e-5]},
+    }
+
+
+def test_error_stats_match_table_three_conventions():
+    s = report.error_stats([1.0, 2.0, 3.0])
+    assert s == {'mean': 2.0, 'max': 3.0, 'variance': 1.0, 'rms': pytest.approx(2.160247),
+                 'n': 3}
+    assert report.error_stats([2.0])['variance'] == 0.0
+    assert np.isnan(report.error_stats([])['mean'])
+
+
+def test_table_text_shows_mm_and_the_intervals():
+    text = report.table_text(result_dict())
+    assert 'Table III analogue' in text
+    assert '0.9500' in text and '1.8200' in text and '0.166400' in text   # mm, mm^2
+    assert '0.0040' in text                                            # after mean, mm
+    assert '24.889896' in text and '[24.870000, 24.910000]' in text     # e in mm with CI
+    assert '[0.734100, 0.734300]' in text
+    assert 'after / floor = 1.19' in text and '4.20 µm' in text
+    assert 'FAILED' not in text
+    failed = dict(result_dict(), success=False, message='driver refused homing: moving')
+    assert 'FAILED: driver refused homing: moving' in report.table_text(failed)
+
+
+def test_markdown_carries_provenance_and_plots():
+    md = report.markdown(result_dict(), {'Error maps': 'error_map.png'})
+    assert '- git_commit: abc' in md and '- config_hash: 0123' in md
+    assert '10.000, 10.000 µm per axis' in md
+    assert '![Error maps](error_map.png)' in md
+    assert '| before (nominal) |' in md
+
+
+def test_reading_errors_vanish_for_the_true_model_and_not_for_nominal():
+    rng = np.random.default_rng(0)
+    dq = rng.uniform(-0.1, 0.1, (20, 2))
+    for mode in measurement.MODES:
+        meas = report.predicted_readings(dq, TRUE, mode)
+        assert np.allclose(report.reading_errors(dq, meas, TRUE, mode), 0.0, atol=1e-15)
+        assert np.linalg.norm(report.reading_errors(dq, meas, kin.NOMINAL, mode), axis=1).mean() \
+            > 1e-4
+    zero = kin.home_point(TRUE)
+    c = kin.forward(TRUE.home + dq, TRUE).values
+    m = measurement.to_measurement_frame(c, 'displacement', zero, 0.01)
+    assert np.allclose(report.measured_positions(m, 'displacement', zero, 0.01), c, atol=1e-15)
+
+
+def test_plots_write_pngs(tmp_path):
+    pts = kin.grid(4, 0.02)
+    before = np.linspace(0, 1e-3, 16)
+    vec = np.column_stack([before, -before])
+    for path in (plots.error_maps(tmp_path / 'map.png', pts, before, before / 100),
+                 plots.error_maps(tmp_path / 'scatter.png', pts[:5], before[:5], before[:5]),
+                 plots.convergence(tmp_path / 'conv.png', [1e-3, 1e-4, 1e-5], 5e-7),
+                 plots.residual_vectors(tmp_path / 'res.png', pts, vec, vec / 50)):
+        assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert not list(tmp_path.glob('.*'))
