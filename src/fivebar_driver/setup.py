@@ -12,6 +12,8 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('../../config/*.yaml')),
+        ('share/' + package_name + '/config/sim_profiles',
+         glob('../../config/sim_profiles/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -1,0 +1,253 @@
+"""The driver's controller: states, command checks, trajectories, over a motor backend (no rclpy).
+
+States: ``unhomed`` -> (home) -> ``homing`` -> ``idle`` <-> ``moving``. The controller believes
+joint angle = ``home_position`` + counts * 2 pi / cpr, and checks every command with its believed
+model (the adopted parameters) before anything moves: homed, idle, finite, inside the joint
+limits, reachable and clear of both kinds of singularity along the whole joint-space path. A
+refusal is a one-line reason; nothing moves.
+
+Move targets are rounded to whole encoder counts first, so a move ends with the counter exactly
+on the commanded count and the velocity exactly 0.
+
+A move is sampled once, vectorised, at the control period (a ``Plan``); each cycle then only
+applies the next sample. The node evaluates the kinematics of a whole plan in one call too,
+which is what lets the loop run at 1 kHz in Python.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fivebar_driver import motor
+from fivebar_driver.backend import MotorCommand, MotorState, SimulatedMotorBackend
+from fivebar_driver.trajectory import Deceleration, Trapezoid
+from fivebar_interfaces_py import kinematics
+from fivebar_interfaces_py.names import JOINT_NAMES
+
+UNHOMED, HOMING, IDLE, MOVING = 'unhomed', 'homing', 'idle', 'moving'
+#: Points checked along a joint-space path for reach and singularities.
+PATH_SAMPLES = 33
+
+
+@dataclass
+class Limits:
+    lower: np.ndarray = field(default_factory=lambda: np.array([-0.5, np.pi - 2.0]))
+    upper: np.ndarray = field(default_factory=lambda: np.array([2.0, np.pi + 0.5]))
+    max_velocity: float = 2.0          # rad/s
+    max_acceleration: float = 20.0     # rad/s^2
+    singularity_margin: float = kinematics.DEFAULT_SINGULARITY_MARGIN
+    index_margin: float = 0.01         # rad
+    refuse_index_risk: bool = True
+
+
+@dataclass
+class Plan:
+    """A move sampled at the control period: setpoints (rad from the counter's zero)."""
+
+    times: np.ndarray       # (K,) s since the start of the trajectory
+    position: np.ndarray    # (K, 2) rad
+    velocity: np.ndarray    # (K, 2) rad/s
+    period: float
+    version: int
+    index: int = -1         # last applied sample
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+
+@dataclass
+class HomingResult:
+    success: bool
+    message: str
+
+
+def _deg(x: float) -> str:
+    return f'{np.degrees(x):.3f} deg'
+
+
+class Controller:
+    """Joint-space motion control of the five-bar through a backend."""
+
+    def __init__(self, backend: SimulatedMotorBackend, model: kinematics.FiveBarParams,
+                 limits: Limits, index_spacing: float):
+        self.backend = backend
+        self.model = model
+        self.limits = limits
+        self.index_spacing = index_spacing
+        self.state = UNHOMED
+        self.index_risk = False
+        self.switch_to_index = np.zeros(2)
+        self._traj: Trapezoid | Deceleration | None = None
+        self._t = 0.0
+        self.plan: Plan | None = None
+        self._plan_version = 0
+        self._target_counts = np.zeros(2, dtype=np.int64)
+        self._hold = np.zeros(2)
+        self.reading = backend.read(0.0)
+
+    # -- belief ----------------------------------------------------------------------------
+    @property
+    def step(self) -> float:
+        return self.backend.step
+
+    def believed(self, reading: MotorState | None = None) -> np.ndarray:
+        """Believed joint angles, rad: home_position + counts * 2 pi / cpr."""
+        r = reading or self.reading
+        return self.model.home + r.counts.astype(float) * self.step
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.reading.velocity
+
+    # -- checks ----------------------------------------------------------------------------
+    def busy_reason(self) -> str | None:
+        """Why a command cannot start now (state), or None."""
+        if self.state == UNHOMED:
+            return 'not homed: call ~/home first'
+        if self.state == HOMING:
+            return 'homing in progress'
+        if self.state == MOVING:
+            return 'moving: wait until idle or call ~/stop'
+        return None
+
+    def check_joint_target(self, q: np.ndarray) -> str | None:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (2,) or not np.all(np.isfinite(q)):
+            return 'target joint angles must be 2 finite numbers (rad)'
+        lo, hi = self.limits.lower, self.limits.upper
+        for i, name in enumerate(JOINT_NAMES):
+            if not lo[i] <= q[i] <= hi[i]:
+                return (f'{name} target {q[i]:.4f} rad outside joint limits '
+                        f'[{lo[i]:.4f}, {hi[i]:.4f}] rad')
+        margin = self.limits.singularity_margin
+        end = kinematics.forward(q, self.model, margin)
+        if not end.ok:
+            return f'target {kinematics.STATUS_TEXT[int(end.status)]}'
+        s = np.linspace(0.0, 1.0, PATH_SAMPLES)[:, None]
+        start = self.believed()
+        path = kinematics.forward(start + (q - start) * s, self.model, margin)
+        bad = np.flatnonzero(~path.ok)
+        if bad.size:
+            return (f'path to target passes {kinematics.STATUS_TEXT[int(path.status[bad[0]])]}'
+                    f' at {100.0 * float(s[bad[0], 0]):.0f} % of the move')
+        return None
+
+    def joint_target_of_pose(self, xy: np.ndarray) -> tuple[np.ndarray | None, str | None]:
+        """Believed joint angles reaching end point xy (m) with the adopted IK, or a reason."""
+        xy = np.asarray(xy, dtype=float)
+        if xy.shape != (2,) or not np.all(np.isfinite(xy)):
+            return None, 'target pose must be 2 finite numbers (m)'
+        res = kinematics.inverse(xy, self.model, self.limits.singularity_margin)
+        if not res.ok:
+            return None, (f'target ({xy[0]:.6f}, {xy[1]:.6f}) m '
+                          f'{kinematics.STATUS_TEXT[int(res.status)]}')
+        return res.values, None
+
+    # -- commands --------------------------------------------------------------------------
+    def move_joints(self, q: np.ndarray) -> str | None:
+        """Start a move to believed joint angles q (rad); returns a refusal reason or None."""
+        reason = self.busy_reason() or self.check_joint_target(q)
+        if reason:
+            return reason
+        counts = np.round((np.asarray(q, dtype=float) - self.model.home) / self.step)
+        self._target_counts = counts.astype(np.int64)
+        start = self.reading.counts.astype(float) * self.step
+        self._traj = Trapezoid(start, counts * self.step, self.limits.max_velocity,
+                               self.limits.max_acceleration)
+        self._t = 0.0
+        self.plan = None
+        self.state = MOVING
+        return None
+
+    def move_pose(self, xy: np.ndarray) -> str | None:
+        reason = self.busy_reason()
+        if reason:
+            return reason
+        q, reason = self.joint_target_of_pose(xy)
+        return reason or self.move_joints(q)
+
+    def start_homing(self) -> str | None:
+        if self.state == HOMING:
+            return 'homing in progress'
+        if self.state == MOVING:
+            return 'moving: wait until idle or call ~/stop'
+        self.backend.write(MotorCommand(home=True))
+        self.state = HOMING
+        return None
+
+    def stop(self) -> str:
+        """Stop: brake along the path while moving, abort homing; returns what was done."""
+        if self.state == MOVING and isinstance(self._traj, Trapezoid):
+            self._traj = self._traj.stopping(self._t)
+            self._t = 0.0
+            self.plan = None
+            return 'braking to a stop'
+        if self.state == HOMING:
+            self.backend.write(MotorCommand(abort_homing=True))
+            self.state = UNHOMED
+            return 'homing aborted: not homed'
+        return 'already stopped' if self.state != MOVING else 'braking to a stop'
+
+    # -- cycle -----------------------------------------------------------------------------
+    def _sample_plan(self, period: float) -> Plan:
+        """Sample the rest of the trajectory at ``period``; the last sample is the exact end."""
+        n = max(1, int(np.ceil((self._traj.duration - self._t) / period - 1e-9)))
+        times = self._t + period * np.arange(1, n + 1)
+        pos, vel = self._traj.sample(times)
+        # on the commanded count exactly (a stop ends on the nearest count)
+        pos[-1] = np.round(self._traj.end / self.step) * self.step
+        vel[-1] = 0.0
+        self._plan_version += 1
+        return Plan(times, pos, vel, period, self._plan_version)
+
+    def plan_believed(self) -> np.ndarray:
+        """Believed joint angles (K, 2) of the plan's samples, as the encoder reads them."""
+        return self.model.home + np.round(self.plan.position / self.step) * self.step
+
+    def update(self, period: float) -> list:
+        """One control cycle of ``period`` simulated seconds; returns events.
+
+        Events: ``('homed', HomingResult)``, ``('move_done', None)``.
+        """
+        events = []
+        if self.state == MOVING and self._traj is not None:
+            if self.plan is None or self.plan.period != period:
+                # a new move, a stop, or a changed time_scale / publish_rate
+                self.plan = self._sample_plan(period)
+            plan = self.plan
+            plan.index += 1
+            self._t = float(plan.times[plan.index])
+            self.backend.write(MotorCommand(position=plan.position[plan.index],
+                                            velocity=plan.velocity[plan.index]))
+        reading = self.backend.read(period)
+        self.reading = reading
+        if self.state == MOVING and self.plan is not None and \
+                self.plan.index == len(self.plan) - 1:
+            self._traj = None
+            self.state = IDLE
+            events.append(('move_done', None))
+        if reading.homing_done and self.state == HOMING:
+            events.append(('homed', self._finish_homing(reading)))
+        return events
+
+    def _finish_homing(self, reading: MotorState) -> HomingResult:
+        d = reading.switch_to_index
+        self.switch_to_index = d.copy()
+        risky = motor.index_risk(d, self.index_spacing, self.limits.index_margin)
+        self.index_risk = bool(np.any(risky))
+        text = ', '.join(f'{n} switch-to-index {_deg(x)}'
+                         for n, x in zip(JOINT_NAMES, d, strict=True))
+        if self.index_risk:
+            which = ', '.join(n for n, r in zip(JOINT_NAMES, risky, strict=True) if r)
+            risk = (f'index-slip risk on {which}: the switch triggers within index_margin '
+                    f'{_deg(self.limits.index_margin)} of an index pulse, homing may land one '
+                    f'index ({_deg(self.index_spacing)}) off; move the switch')
+            if self.limits.refuse_index_risk:
+                self.state = UNHOMED
+                return HomingResult(False, f'{risk} ({text})')
+            self.state = IDLE
+            return HomingResult(True, f'homed: {text}; WARNING {risk}')
+        self.state = IDLE
+        return HomingResult(True, f'homed: {text}')

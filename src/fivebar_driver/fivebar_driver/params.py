@@ -1,0 +1,355 @@
+"""Parameters of the driver and the interferometer: declarations and pure validation (no rclpy).
+
+The nodes declare what ``DRIVER_PARAMS`` / ``INTERFEROMETER_PARAMS`` list (one place for names,
+defaults, units and ranges; ``usage`` prints them for ``-h``) and call the ``check_*`` functions
+from their on-set callbacks: each returns a one-line reason to refuse, or None. Nothing here has
+side effects, so a refused write changes nothing.
+
+The calibration file (``calibration_file``) is a parameters YAML in ``--params-file`` format::
+
+    fivebar_driver:            # or /** or the node's full name, e.g. /robot1/fivebar_driver
+      ros__parameters:
+        home_position: [0.7, 2.44]           # rad
+        link_lengths: [0.02497, 0.07003, 0.09997]   # m (e, l1, l2)
+        link_lengths_extended: []            # m (e, l11, l12, l21, l22), optional
+
+``load_calibration_file`` checks all of it before anything is adopted: the file is loaded whole
+or not at all.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import yaml
+
+from fivebar_interfaces_py import kinematics, measurement, names
+
+DOUBLE, DOUBLE_ARRAY, INTEGER, BOOL, STRING = 'double', 'double[]', 'integer', 'bool', 'string'
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name, default, type, description (with its unit), range, read-only."""
+
+    name: str
+    default: Any
+    type: str
+    description: str
+    range: tuple[float, float] | None = None
+    read_only: bool = False
+
+
+NOMINAL_HOME = (math.pi / 4, 3 * math.pi / 4)
+NOMINAL_LENGTHS = (0.025, 0.070, 0.100)
+GEOMETRY = (names.P_HOME_POSITION, names.P_LINK_LENGTHS, names.P_LINK_LENGTHS_EXTENDED)
+
+DRIVER_PARAMS = (
+    ParamSpec(names.P_HOME_POSITION, list(NOMINAL_HOME), DOUBLE_ARRAY,
+              'believed joint angles (theta10, theta20) at the home index pulses, rad'),
+    ParamSpec(names.P_LINK_LENGTHS, list(NOMINAL_LENGTHS), DOUBLE_ARRAY,
+              'link lengths (e, l1, l2) of the paper model, m'),
+    ParamSpec(names.P_LINK_LENGTHS_EXTENDED, [], DOUBLE_ARRAY,
+              'one length per link (e, l11, l12, l21, l22), m; empty = use link_lengths'),
+    ParamSpec(names.P_NOMINAL_HOME, list(NOMINAL_HOME), DOUBLE_ARRAY,
+              'designed home joint angles, rad', read_only=True),
+    ParamSpec(names.P_NOMINAL_LENGTHS, list(NOMINAL_LENGTHS), DOUBLE_ARRAY,
+              'designed link lengths (e, l1, l2), m', read_only=True),
+    ParamSpec(names.P_HOME_BOUND, 0.2, DOUBLE,
+              'largest accepted |home_position - nominal_home_position| per joint, rad',
+              (0.0, math.pi), read_only=True),
+    ParamSpec(names.P_LENGTH_BOUND, 0.002, DOUBLE,
+              'largest accepted |length - nominal length| per link, m', (0.0, 0.05),
+              read_only=True),
+    ParamSpec(names.P_CALIBRATION_FILE, '', STRING,
+              'parameters YAML (--params-file format) with home_position/link_lengths, '
+              'loaded at start; empty = none', read_only=True),
+    ParamSpec(names.P_PUBLISH_RATE, 100.0, DOUBLE,
+              'control loop and joint_states/corrected_pose rate, Hz', (1.0, 2000.0)),
+    ParamSpec(names.P_TIME_SCALE, 1.0, DOUBLE,
+              'simulated seconds per wall-clock second (> 1 runs faster than real time)',
+              (0.01, 1000.0)),
+    ParamSpec(names.P_MAX_VELOCITY, 2.0, DOUBLE, 'joint velocity limit of moves, rad/s',
+              (1e-3, 50.0)),
+    ParamSpec(names.P_MAX_ACCELERATION, 20.0, DOUBLE,
+              'joint acceleration limit of moves, rad/s^2', (1e-3, 1000.0)),
+    ParamSpec(names.P_HOMING_VELOCITY, 0.5, DOUBLE, 'joint velocity while homing, rad/s',
+              (1e-3, 10.0)),
+    ParamSpec(names.P_JOINT_LOWER, [-0.5, math.pi - 2.0], DOUBLE_ARRAY,
+              'lower joint limits (motor_1, motor_2) of commanded moves, rad'),
+    ParamSpec(names.P_JOINT_UPPER, [2.0, math.pi + 0.5], DOUBLE_ARRAY,
+              'upper joint limits (motor_1, motor_2) of commanded moves, rad'),
+    ParamSpec(names.P_SINGULARITY_MARGIN, kinematics.DEFAULT_SINGULARITY_MARGIN, DOUBLE,
+              'refuse targets and paths whose singularity measure (|sin|) is below this, 1',
+              (0.0, 0.99)),
+    ParamSpec(names.P_COUNTS_PER_REV, 2 ** 22, INTEGER,
+              'encoder counts per revolution, 1', read_only=True),
+    ParamSpec(names.P_INDEX_PER_REV, 64, INTEGER,
+              'encoder index pulses per revolution, 1', read_only=True),
+    ParamSpec(names.P_SWITCH_SIGMA, 0.001, DOUBLE,
+              'trigger noise (standard deviation) of the simulated home switches, rad',
+              (0.0, 0.1)),
+    ParamSpec(names.P_INDEX_MARGIN, 0.01, DOUBLE,
+              'a switch triggering this close to an index pulse is an index-slip risk, rad',
+              (0.0, 0.05)),
+    ParamSpec(names.P_REFUSE_INDEX_RISK, True, BOOL,
+              'refuse homing on an index-slip risk (true) or home and warn (false)'),
+    ParamSpec(names.P_SIM_PROFILE, 'paper_simulation', STRING,
+              'simulation profile (the true robot): a name in share/fivebar_driver/config/'
+              'sim_profiles or a YAML path', read_only=True),
+    ParamSpec(names.P_SIM_SEED, -1, INTEGER,
+              'seed of the simulated switch noise; -1 = fresh entropy', read_only=True),
+)
+
+INTERFEROMETER_PARAMS = (
+    ParamSpec(names.P_MODE, measurement.DISPLACEMENT, STRING,
+              'displacement (since the last ~/zero) or absolute (base-frame positions)'),
+    ParamSpec(names.P_NOISE_SIGMA, [1e-5, 1e-5], DOUBLE_ARRAY,
+              'Gaussian noise standard deviation per axis (x, y), m'),
+    ParamSpec(names.P_RESOLUTION, 1e-9, DOUBLE, 'reading resolution (quantisation step), m',
+              (0.0, 1e-3)),
+    ParamSpec(names.P_MISALIGNMENT, 0.0, DOUBLE,
+              'beam-axis misalignment: rotation of the beams vs the base frame, rad; added to '
+              "the sim_profile's frame_rotation", (-0.1, 0.1)),
+    ParamSpec(names.P_RATE, 100.0, DOUBLE, 'sample rate of measured_position, Hz',
+              (0.1, 2000.0)),
+    ParamSpec(names.P_BEAM_INTERRUPTED, False, BOOL,
+              'fault injection: beam blocked; no samples, diagnostics ERROR until ~/zero'),
+    ParamSpec(names.P_SEED, -1, INTEGER, 'seed of the noise; -1 = fresh entropy',
+              read_only=True),
+    ParamSpec(names.P_SIM_PROFILE, '', STRING,
+              'simulation profile whose frame_rotation the beams see (rad); empty = none',
+              read_only=True),
+)
+
+
+def usage(prog: str, summary: str, specs: Sequence[ParamSpec]) -> str:
+    """Text of ``-h``: synopsis, ROS arguments and every parameter with default and unit."""
+    lines = [
+        f'usage: {prog} [-h] [--ros-args -r __ns:=/NS -r __node:=NAME -p NAME:=VALUE '
+        '--params-file FILE ...]',
+        '',
+        summary,
+        '',
+        'parameters (set with -p NAME:=VALUE or --params-file; SI units):',
+    ]
+    for s in specs:
+        ro = ', read only' if s.read_only else ''
+        rng = f', range [{s.range[0]:g}, {s.range[1]:g}]' if s.range else ''
+        lines.append(f'  {s.name} ({s.type}{ro}{rng}) default {s.default!r}')
+        lines.append(f'      {s.description}')
+    return '\n'.join(lines)
+
+
+# -- value checks -----------------------------------------------------------------------------
+
+def as_vector(name: str, value: Any, n: int | Sequence[int]) -> tuple[np.ndarray | None,
+                                                                      str | None]:
+    """``value`` as a float array of a length in ``n``, or a reason (type, length, finite)."""
+    lengths = (n,) if isinstance(n, int) else tuple(n)
+    want = ' or '.join(f'double[{k}]' for k in lengths)
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+        return None, f'{name} must be {want}, got {type(value).__name__}'
+    items = list(value)
+    if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number))
+           for v in items):
+        return None, f'{name} must be {want} (numbers)'
+    if len(items) not in lengths:
+        return None, f'{name} must be {want}, got {len(items)} values'
+    v = np.array(items, dtype=float)
+    if not np.all(np.isfinite(v)):
+        return None, f'{name} must be finite, got {", ".join(repr(float(x)) for x in v)}'
+    return v, None
+
+
+@dataclass(frozen=True)
+class GeometryBounds:
+    nominal_home: tuple[float, float] = NOMINAL_HOME
+    nominal_lengths: tuple[float, float, float] = NOMINAL_LENGTHS
+    home_bound: float = 0.2
+    length_bound: float = 0.002
+
+    @property
+    def nominal_extended(self) -> np.ndarray:
+        e, l1, l2 = self.nominal_lengths
+        return np.array([e, l1, l1, l2, l2])
+
+
+def _within(name: str, v: np.ndarray, nominal: np.ndarray, bound: float, unit: str,
+            labels: Sequence[str]) -> str | None:
+    off = np.abs(v - nominal)
+    i = int(np.argmax(off))
+    if off[i] > bound:
+        return (f'{name} {labels[i]} = {v[i]:.6g} {unit} is {off[i]:.3g} {unit} from nominal '
+                f'{nominal[i]:.6g} {unit}, more than the bound {bound:.3g} {unit}')
+    return None
+
+
+def check_home_position(value: Any, bounds: GeometryBounds) -> str | None:
+    v, reason = as_vector(names.P_HOME_POSITION, value, 2)
+    if reason:
+        return reason
+    return _within(names.P_HOME_POSITION, v, np.asarray(bounds.nominal_home), bounds.home_bound,
+                   'rad', ('theta10', 'theta20'))
+
+
+def check_link_lengths(value: Any, bounds: GeometryBounds) -> str | None:
+    v, reason = as_vector(names.P_LINK_LENGTHS, value, 3)
+    if reason:
+        return reason
+    return _within(names.P_LINK_LENGTHS, v, np.asarray(bounds.nominal_lengths),
+                   bounds.length_bound, 'm', ('e', 'l1', 'l2'))
+
+
+def check_link_lengths_extended(value: Any, bounds: GeometryBounds) -> str | None:
+    v, reason = as_vector(names.P_LINK_LENGTHS_EXTENDED, value, (0, 5))
+    if reason or v.size == 0:
+        return reason
+    return _within(names.P_LINK_LENGTHS_EXTENDED, v, bounds.nominal_extended,
+                   bounds.length_bound, 'm', ('e', 'l11', 'l12', 'l21', 'l22'))
+
+
+GEOMETRY_CHECKS = {
+    names.P_HOME_POSITION: check_home_position,
+    names.P_LINK_LENGTHS: check_link_lengths,
+    names.P_LINK_LENGTHS_EXTENDED: check_link_lengths_extended,
+}
+
+
+def geometry_model(home: Sequence[float], lengths: Sequence[float],
+                   extended: Sequence[float] = ()) -> kinematics.FiveBarParams:
+    """The believed robot: extended lengths, when given, override (e, l1, l2)."""
+    if len(extended) == 5:
+        e, l11, l12, l21, l22 = (float(x) for x in extended)
+        return kinematics.FiveBarParams(float(home[0]), float(home[1]), e, l11, l12, l21, l22)
+    return kinematics.FiveBarParams.from_lengths(home, lengths)
+
+
+def check_geometry(values: Mapping[str, Any], bounds: GeometryBounds,
+                   joint_counts_angle: np.ndarray | None = None) -> str | None:
+    """Check a complete set of geometry values (home, lengths, extended) and the model they make.
+
+    ``joint_counts_angle``: the encoder angle from home (counts * 2 pi / cpr) the robot stands at
+    now; the new model must still have a forward kinematics there.
+    """
+    for name, check in GEOMETRY_CHECKS.items():
+        reason = check(values[name], bounds)
+        if reason:
+            return reason
+    model = geometry_model(values[names.P_HOME_POSITION], values[names.P_LINK_LENGTHS],
+                           values[names.P_LINK_LENGTHS_EXTENDED])
+    reason = model.validate()
+    if reason:
+        return reason
+    q = model.home + (np.zeros(2) if joint_counts_angle is None else joint_counts_angle)
+    if not kinematics.forward(q, model, 0.0).ok:
+        return 'with these values the current joint angles have no forward kinematics'
+    return None
+
+
+def check_driver_write(changes: Mapping[str, Any], current: Mapping[str, Any],
+                       bounds: GeometryBounds, busy: str | None = None,
+                       joint_counts_angle: np.ndarray | None = None) -> str | None:
+    """Reason to refuse a batch of driver parameter writes (name -> new value), or None.
+
+    ``current`` holds the present values of the geometry and joint-limit parameters; ``busy``
+    says why geometry cannot change now (moving, homing), if so.
+    """
+    geometry = [n for n in changes if n in GEOMETRY]
+    if geometry:
+        if busy:
+            return f'cannot change {", ".join(geometry)} now: {busy}'
+        merged = {n: changes.get(n, current[n]) for n in GEOMETRY}
+        reason = check_geometry(merged, bounds, joint_counts_angle)
+        if reason:
+            return reason
+    limits = [n for n in changes if n in (names.P_JOINT_LOWER, names.P_JOINT_UPPER)]
+    if limits:
+        lo, reason = as_vector(names.P_JOINT_LOWER,
+                               changes.get(names.P_JOINT_LOWER, current[names.P_JOINT_LOWER]), 2)
+        if reason:
+            return reason
+        hi, reason = as_vector(names.P_JOINT_UPPER,
+                               changes.get(names.P_JOINT_UPPER, current[names.P_JOINT_UPPER]), 2)
+        if reason:
+            return reason
+        if np.any(lo >= hi):
+            return 'joint_lower_limits must be below joint_upper_limits'
+    return None
+
+
+def check_interferometer_write(changes: Mapping[str, Any]) -> str | None:
+    if names.P_MODE in changes and changes[names.P_MODE] not in measurement.MODES:
+        return (f'mode must be one of {", ".join(measurement.MODES)}, '
+                f'got {changes[names.P_MODE]!r}')
+    if names.P_NOISE_SIGMA in changes:
+        v, reason = as_vector(names.P_NOISE_SIGMA, changes[names.P_NOISE_SIGMA], 2)
+        if reason:
+            return reason
+        if np.any(v < 0):
+            return 'noise_sigma must be >= 0 (m)'
+    return None
+
+
+# -- calibration file ---------------------------------------------------------------------
+
+class CalibrationFileError(ValueError):
+    """A calibration file that cannot be adopted; the message is one line."""
+
+
+def section_names(node_name: str, namespace: str = '/') -> list[str]:
+    """Keys of a params file that address this node, lowest precedence first."""
+    ns = namespace.rstrip('/')
+    full = f'{ns}/{node_name}'
+    return ['/**', node_name, '/' + node_name, full.lstrip('/'), full]
+
+
+def parse_calibration(data: Any, sections: Sequence[str],
+                      bounds: GeometryBounds, current: Mapping[str, Any]) -> dict[str, list]:
+    """Geometry values of a parsed calibration file, all checked; CalibrationFileError if not."""
+    if not isinstance(data, dict):
+        raise CalibrationFileError('not a parameters file (expected a YAML mapping)')
+    found: dict[str, Any] = {}
+    matched = False
+    for key in dict.fromkeys(sections):
+        if key in data:
+            matched = True
+            section = data[key]
+            params = section.get('ros__parameters') if isinstance(section, dict) else None
+            if not isinstance(params, dict):
+                raise CalibrationFileError(f'section {key!r} has no ros__parameters mapping')
+            found.update({k: v for k, v in params.items() if k in GEOMETRY})
+    if not matched:
+        raise CalibrationFileError(
+            f'no section for this node ({" or ".join(sorted(set(sections[1:3])))} or /**)')
+    if not found:
+        raise CalibrationFileError(f'no {", ".join(GEOMETRY)} in ros__parameters')
+    values = {n: found.get(n, current[n]) for n in GEOMETRY}
+    reason = check_geometry(values, bounds)
+    if reason:
+        raise CalibrationFileError(reason)
+    return {n: [float(x) for x in found[n]] for n in GEOMETRY if n in found}
+
+
+def load_calibration_file(path: str, sections: Sequence[str], bounds: GeometryBounds,
+                          current: Mapping[str, Any]) -> dict[str, list]:
+    """Read and check a calibration file; CalibrationFileError with a one-line reason."""
+    try:
+        text = Path(path).expanduser().read_text()
+    except OSError as exc:
+        raise CalibrationFileError(f'cannot read {path}: {exc.strerror or exc}') from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark is not None else ''
+        problem = getattr(exc, 'problem', None) or 'invalid YAML'
+        raise CalibrationFileError(f'{path} is not valid YAML{where}: {problem}') from None
+    try:
+        return parse_calibration(data, sections, bounds, current)
+    except CalibrationFileError as exc:
+        raise CalibrationFileError(f'{path}: {exc}') from None
