@@ -282,21 +282,26 @@ def param_jacobian(q: np.ndarray, p: FiveBarParams = NOMINAL, c: np.ndarray | No
     e -> (u1x, -u2x) since motor 1 sits at (+e, 0) and motor 2 at (-e, 0); l1i -> u_i . (cos,
     sin); l2i -> l2i.
     """
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 1:  # one pose: the writes below need array rows
+        return param_jacobian(q[None], p, None if c is None else np.asarray(c)[None])[0]
     (c1, s1, c2, s2), (u1x, u1y, u2x, u2y), w1, w2 = _closure_terms(q, p, c)
     rho1 = p.l11 * (u1y * c1 - u1x * s1)
     rho2 = p.l12 * (u2y * c2 - u2x * s2)
     sig1 = u1x * c1 + u1y * s1
     sig2 = u2x * c2 + u2y * s2
-    out = np.empty(np.shape(u1x) + (2, 7))
+    # built parameter-major (contiguous rows, no temporaries), returned as a (..., 2, 7) view
+    buf = np.empty((7, 2) + np.shape(u1x))
     for i in range(2):
-        out[..., i, 0] = rho1 * w1[i]
-        out[..., i, 1] = rho2 * w2[i]
-        out[..., i, 2] = u1x * w1[i] - u2x * w2[i]
-        out[..., i, 3] = sig1 * w1[i]
-        out[..., i, 4] = sig2 * w2[i]
-        out[..., i, 5] = p.l21 * w1[i]
-        out[..., i, 6] = p.l22 * w2[i]
-    return out
+        np.multiply(rho1, w1[i], out=buf[0, i])
+        np.multiply(rho2, w2[i], out=buf[1, i])
+        np.multiply(u1x, w1[i], out=buf[2, i])
+        buf[2, i] -= u2x * w2[i]
+        np.multiply(sig1, w1[i], out=buf[3, i])
+        np.multiply(sig2, w2[i], out=buf[4, i])
+        np.multiply(p.l21, w1[i], out=buf[5, i])
+        np.multiply(p.l22, w2[i], out=buf[6, i])
+    return np.moveaxis(buf, (0, 1), (-1, -2))
 
 
 def check_points(

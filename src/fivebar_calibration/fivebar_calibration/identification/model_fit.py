@@ -234,25 +234,27 @@ def model_jacobian(x: np.ndarray, problem: FitProblem) -> np.ndarray:
     n = problem.n_points
     q = _joint_angles(problem, p)
     jp = kin.param_jacobian(q, p, c)                                # (N[+1], 2, 7)
-    # tie the 7 robot columns to the free parameters first (a 2-D matmul, not N tiny ones)
+    # Work parameter-major, (p, 2, N): param_jacobian builds its result that way, so the tie to
+    # the free parameters is one 2-D matmul without copies (the hot path of every fit).
+    jpm = np.moveaxis(jp, (-1, -2), (0, 1))                         # (7, 2, N[+1])
     tie = problem.tie                                               # (8, p)
-    jt = (jp.reshape(-1, 7) @ tie[:7]).reshape(-1, 2, tie.shape[1])
+    jt = (tie[:7].T @ jpm.reshape(7, -1)).reshape(tie.shape[1], 2, -1)
     if problem.mode == meas_eq.DISPLACEMENT:
-        jt = jt[:n] - jt[n]   # the reading is relative to the zero point
+        jt = jt[..., :n] - jt[..., n:]   # the reading is relative to the zero point
         v = c[:n] - c[n]
     else:
         v = c[:n]
-    if rot == 0.0 and not np.any(tie[7]):
-        return jt  # R = I and no rotation column: nothing to mix (every non-extended fit)
-    # rows are read as v R (measurement.py): d(v R) = dv R, and d(v R)/dphi = v dR/dphi
-    rmat = meas_eq.rotation_matrix(rot)
-    jh = np.empty_like(jt)
-    jh[:, 0, :] = jt[:, 0, :] * rmat[0, 0] + jt[:, 1, :] * rmat[1, 0]
-    jh[:, 1, :] = jt[:, 0, :] * rmat[0, 1] + jt[:, 1, :] * rmat[1, 1]
-    if np.any(tie[7]):
-        drot = np.array([[-np.sin(rot), -np.cos(rot)], [np.cos(rot), -np.sin(rot)]])
-        jh += (v @ drot)[..., None] * tie[7]
-    return jh
+    if rot != 0.0 or np.any(tie[7]):
+        # rows are read as v R (measurement.py): d(v R) = dv R, and d(v R)/dphi = v dR/dphi
+        rmat = meas_eq.rotation_matrix(rot)
+        jh = np.empty_like(jt)
+        jh[:, 0] = jt[:, 0] * rmat[0, 0] + jt[:, 1] * rmat[1, 0]
+        jh[:, 1] = jt[:, 0] * rmat[0, 1] + jt[:, 1] * rmat[1, 1]
+        if np.any(tie[7]):
+            drot = np.array([[-np.sin(rot), -np.cos(rot)], [np.cos(rot), -np.sin(rot)]])
+            jh += tie[7][:, None, None] * (v @ drot).T[None]
+        jt = jh
+    return jt.transpose(2, 1, 0)                                    # (N, 2, p) view
 
 
 def jacobian(x: np.ndarray, problem: FitProblem) -> np.ndarray:
