@@ -87,3 +87,21 @@ def test_plots_write_pngs(tmp_path):
                  plots.residual_vectors(tmp_path / 'res.png', pts, vec, vec / 50)):
         assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert not list(tmp_path.glob('.*'))
+
+
+def test_method_both_gives_a_row_per_method_and_marks_the_adopted_one():
+    res = result_dict()
+    res['method'] = 'both'
+    res['identification'] = {'preferred_method': 'nlr', 'methods': {
+        'nlr': {'free_parameters': ['theta10', 'theta20', 'e', 'l1', 'l2'],
+                'home_position': [0.734212, 2.420469],
+                'after': {'mean': 4e-6, 'max': 9e-6, 'variance': 4e-12, 'rms': 5e-6}},
+        'iterative': {'free_parameters': ['theta10', 'theta20'],
+                      'home_position': [0.7349, 2.4197],
+                      'after': {'mean': 55e-6, 'max': 104e-6, 'variance': 8e-10,
+                                'rms': 62e-6}}}}
+    rows = report.table_rows(res)
+    labels = [r[0] for r in rows[1:]]
+    assert labels == ['before (nominal)', 'after (nlr, home+lengths, adopted)',
+                      'after (iterative, home)']
+    assert rows[3][2] == '0.0550' and rows[3][1] == '0.734900, 2.419700'

@@ -13,6 +13,7 @@ import matplotlib
 
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 MM = 1e3
@@ -72,6 +73,7 @@ def convergence(path: Path | str, history: Sequence[float], tolerance: float | N
         ax.axhline(tolerance * MM, ls='--', color='grey', lw=0.8, label='tolerance')
         ax.legend()
     ax.set_xlabel('iteration')
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel('|E_G| (mm)')
     ax.set_title(title)
     ax.grid(True, which='both', alpha=0.3)

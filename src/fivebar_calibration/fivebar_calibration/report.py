@@ -100,8 +100,19 @@ def table_rows(result: Mapping[str, Any]) -> list[list[str]]:
     rows = [['model', 'home theta1, theta2 (rad)', 'mean (mm)', 'max (mm)', 'variance (mm^2)',
              'RMS (mm)']]
     rows.append(_stats_row('before (nominal)', nominal.get('home_position'), sweep.get('before')))
-    label = f'after ({result.get("method", "?")}, {result.get("param_set", "?")})'
-    rows.append(_stats_row(label, identified.get('home_position'), sweep.get('after')))
+    ident = result.get('identification') or {}
+    methods = ident.get('methods') or {}
+    if len(methods) < 2:
+        label = f'after ({result.get("method", "?")}, {result.get("param_set", "?")})'
+        rows.append(_stats_row(label, identified.get('home_position'), sweep.get('after')))
+        return rows
+    # method 'both': a row per method, as the paper's Table III; the adopted one is marked
+    for name, m in methods.items():
+        free = list(m.get('free_parameters') or [])
+        pset = 'home' if free == ['theta10', 'theta20'] else result.get('param_set', '?')
+        adopted = ', adopted' if name == ident.get('preferred_method') else ''
+        rows.append(_stats_row(f'after ({name}, {pset}{adopted})', m.get('home_position'),
+                               m.get('after')))
     return rows
 
 
@@ -160,6 +171,8 @@ def table_text(result: Mapping[str, Any]) -> str:
     out = [head]
     if not result.get('success'):
         out.append(f'FAILED: {result.get("message", "unknown reason")}')
+    for w in result.get('warnings') or ():
+        out.append(f'warning: {w}')
     if result.get('sweep_errors'):
         out += ['', 'position error on the sweep points (Table III analogue):',
                 _columns(table_rows(result))]
@@ -197,6 +210,8 @@ def markdown(result: Mapping[str, Any], plots: Mapping[str, str] | None = None) 
             if key == 'noise_sigma_estimate' and value is not None:
                 value = f'{_vec(value, UM, 3)} µm per axis (pooled sample std)'
             out.append(f'- {key}: {value}')
+    for w in result.get('warnings') or ():
+        out.append(f'- warning: {w}')
     if result.get('sweep_errors'):
         out += ['', '## Position error on the sweep points (Table III analogue)', '',
                 _md_table(table_rows(result))]
