@@ -42,7 +42,7 @@ def main(argv=None) -> int:
                       'noise_sigma': [1e-5, 1e-5]}
     calibration = {'grid_size': 8, 'half_width': 0.025, 'samples_per_point': 50,
                    'verify_points': 49, 'param_set': 'home+lengths', 'method': 'nlr',
-                   'plots': False, 'sensor_latency': 0.02}
+                   'plots': False}
     with rig(driver, interferometer, calibration) as r:
         result = r.calibrate(timeout=1200.0)
     ident = result['identified']

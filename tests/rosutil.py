@@ -176,13 +176,27 @@ class RosHarness:
     def publisher(self, msg_type, topic: str, qos):
         return self.node.create_publisher(msg_type, topic, qos)
 
-    def call(self, srv_type, name: str, request=None, timeout: float = 20.0):
+    def call(self, srv_type, name: str, request=None, timeout: float = 20.0,
+             resend: float = 0.0):
+        """Call a service; ``resend`` (s, idempotent requests only): send it again while no
+        answer came (a server restarted a moment ago still counts as available through the
+        dead one until its DDS lease ends, and a request sent then reaches nobody)."""
         client = self.node.create_client(srv_type, name)
+        request = request if request is not None else srv_type.Request()
         try:
             self.wait(client.service_is_ready, timeout, f'service {name}')
-            future = client.call_async(request if request is not None else srv_type.Request())
-            self.wait(future.done, timeout, f'answer from {name}')
-            return future.result()
+            futures = [client.call_async(request)]
+            deadline = time.monotonic() + timeout
+            while True:
+                step = min(resend, deadline - time.monotonic()) if resend else timeout
+                try:
+                    done = self.wait(lambda: next((f for f in futures if f.done()), None),
+                                     max(step, 0.0), f'answer from {name}')
+                    return done.result()
+                except AssertionError:
+                    if not resend or time.monotonic() >= deadline:
+                        raise
+                    futures.append(client.call_async(request))
         finally:
             self.node.destroy_client(client)
 
@@ -193,12 +207,13 @@ class RosHarness:
         if atomic:
             req = SetParametersAtomically.Request(parameters=msgs)
             return [self.call(SetParametersAtomically, f'{node}/set_parameters_atomically',
-                              req, timeout).result]
+                              req, timeout, resend=1.0).result]
         req = SetParameters.Request(parameters=msgs)
-        return list(self.call(SetParameters, f'{node}/set_parameters', req, timeout).results)
+        return list(self.call(SetParameters, f'{node}/set_parameters', req, timeout,
+                              resend=1.0).results)
 
     def get_parameters(self, node: str, names: list[str], timeout: float = 20.0) -> dict:
         req = GetParameters.Request(names=names)
-        res = self.call(GetParameters, f'{node}/get_parameters', req, timeout)
+        res = self.call(GetParameters, f'{node}/get_parameters', req, timeout, resend=1.0)
         return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
                 for n, v in zip(names, res.values)}

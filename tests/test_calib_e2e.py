@@ -6,113 +6,25 @@ are small where the point is orchestration; the accuracy figures live in bench/.
 from __future__ import annotations
 
 import json
-import re
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticStatus
-from sensor_msgs.msg import JointState
-from std_msgs.msg import String
-from std_srvs.srv import Trigger
 
-from fivebar_interfaces_py import conversions, names, qos
+from fivebar_interfaces_py import conversions, names
+from rig import (CAL_CONFIG, NOMINAL_HOME, NOMINAL_LENGTHS, TRUTH, Calibration, driver_args,
+                 interferometer_args, start_rig)
 from rosutil import executable, ros_env
 
 pytestmark = pytest.mark.ros
-
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / 'config'
-CAL_CONFIG = ROOT / 'src' / 'fivebar_calibration' / 'config' / 'calibration.yaml'
-NOMINAL_HOME = [0.7853981633974483, 2.356194490192345]
-NOMINAL_LENGTHS = [0.025, 0.070, 0.100]
-TRUTH = {  # config/sim_profiles
-    'paper_experiment': ([0.734212, 2.420469], [0.024889896, 0.069854834, 0.099864719]),
-    'paper_simulation': ([0.6981317007977318, 2.443460952792061], [0.02497, 0.07003, 0.09997]),
-}
-
-
-def driver_args(profile: str = 'paper_experiment', time_scale: float = 200.0, rate: float = 500.0,
-                *extra: str) -> list[str]:
-    return ['--ros-args', '--params-file', str(CONFIG / 'driver.yaml'), '-p',
-            f'sim_profile:={profile}', '-p', f'time_scale:={time_scale}', '-p',
-            f'publish_rate:={rate}', '-p', 'sim_seed:=1', *extra]
-
-
-def interferometer_args(rate: float = 500.0, *extra: str) -> list[str]:
-    return ['--ros-args', '--params-file', str(CONFIG / 'interferometer.yaml'), '-p',
-            f'rate:={rate}', '-p', 'seed:=5', *extra]
-
-
-def calibration_args(out: Path | None, *extra: str) -> list[str]:
-    args = ['--ros-args', '--params-file', str(CAL_CONFIG), '-p', 'grid_size:=4', '-p',
-            'samples_per_point:=10', '-p', 'verify_points:=4', '-p', 'discovery_timeout:=15.0',
-            '-p', 'point_timeout:=20.0', '-p', 'sensor_latency:=0.02']
-    if out is not None:
-        args += ['-p', f'output_dir:={out}']
-    return [*args, *extra]
-
-
-class Calibration:
-    """Test-side view of one calibration node (and its rig) in namespace ``ns``."""
-
-    def __init__(self, ros, ns: str = ''):
-        self.ros, self.ns = ros, ns
-        self.node = f'{ns}/{names.CALIBRATION_NODE}'
-        self.driver = f'{ns}/{names.DRIVER_NODE}'
-        self.results = ros.subscribe(String, f'{self.node}/result', qos.LATCHED)
-        self.progress = ros.subscribe(DiagnosticStatus, f'{self.node}/progress', qos.LATCHED)
-        self.joints = ros.subscribe(JointState, f'{ns}/{names.JOINT_STATES}', qos.STATE)
-        self.status = ros.subscribe(DiagnosticStatus, f'{self.driver}/status', qos.LATCHED)
-
-    def start(self, timeout: float = 60.0):
-        return self.ros.call(Trigger, f'{self.node}/start', timeout=timeout)
-
-    def cancel(self):
-        return self.ros.call(Trigger, f'{self.node}/cancel')
-
-    def run_id(self, answer) -> str:
-        m = re.search(r'run (\S+?):', answer.message)
-        assert m, answer.message
-        return m.group(1)
-
-    def result(self, run: str, timeout: float = 120.0) -> dict:
-        def find():
-            for msg in list(self.results):
-                data = json.loads(msg.data)
-                if data.get('run') == run:
-                    return data
-            return None
-        return self.ros.wait(find, timeout, f'the result of run {run} on {self.node}/result')
-
-    def state(self) -> dict:
-        return conversions.diagnostic_values(self.progress[-1]) if self.progress else {}
-
-    def driver_params(self, *which: str) -> dict:
-        got = self.ros.get_parameters(self.driver, list(which or (names.P_HOME_POSITION,
-                                                                  names.P_LINK_LENGTHS)))
-        return {k: list(v) for k, v in got.items()}
-
-    def driver_state(self) -> str | None:
-        return conversions.diagnostic_values(self.status[-1]).get('state') if self.status \
-            else None
-
-
-def start_rig(spawn, ns: str = '', profile: str = 'paper_experiment', out: Path | None = None,
-              time_scale: float = 200.0, rate: float = 500.0, cal_extra=(), env=None):
-    ns_args = ['-r', f'__ns:={ns}'] if ns else []
-    drv = spawn('fivebar_driver', 'driver', *driver_args(profile, time_scale, rate, *ns_args))
-    spawn('fivebar_driver', 'interferometer', *interferometer_args(rate, *ns_args))
-    cal = spawn('fivebar_calibration', 'calibrate', *calibration_args(out, *ns_args, *cal_extra),
-                env=env)
-    return drv, cal
 
 
 def test_good_path_adopts_near_truth_values_writes_files_and_refuses_a_second_start(
         spawn, ros, tmp_path):
     out = tmp_path / 'out'
-    drv, cal_proc = start_rig(spawn, out=out)
+    procs = start_rig(spawn, out=out)
+    drv, cal_proc = procs.driver, procs.calibration
     cal = Calibration(ros)
     answer = cal.start()
     assert answer.success, answer.message

@@ -420,14 +420,75 @@ def test_namespaces_two_rigs_and_index_risk(spawn, ros):
     assert r2.wait_status(lambda v: v['state'] == 'idle', 'homed with a warning')
 
 
-@pytest.mark.parametrize('exe, args, text', [
-    ('driver', ('-p', 'sim_profile:=no_such_profile'), "unknown simulation profile 'no_such"),
-    ('driver', ('-p', 'home_position:=[1, 2]'), "expecting type 'DOUBLE_ARRAY'"),
-    ('interferometer', ('-p', 'mode:=relative'), 'mode must be one of displacement, absolute'),
+@pytest.mark.parametrize('pkg, exe, args, text, exit_code', [
+    ('fivebar_driver', 'driver', ('-p', 'sim_profile:=no_such_profile'),
+     "unknown simulation profile 'no_such", 1),
+    ('fivebar_driver', 'driver', ('-p', 'home_position:=[1, 2]'),
+     "expecting type 'DOUBLE_ARRAY' (write [1.0, 2.0])", 1),
+    ('fivebar_driver', 'driver', ('-p', 'time_scale:=10'),
+     "bad start value for time_scale: Trying to set parameter 'time_scale' to '10' of type "
+     "'INTEGER', expecting type 'DOUBLE' (write 10.0 for a double)", 1),
+    ('fivebar_driver', 'interferometer', ('-p', 'mode:=relative'),
+     'mode must be one of displacement, absolute', 1),
+    ('fivebar_driver', 'interferometer', ('-p', 'rate:=100'),
+     'bad start value for rate: ', 1),
+    # the calibration node: exit 2, its "bad arguments" code
+    ('fivebar_calibration', 'calibrate', ('-p', 'half_width:=1'),
+     'bad start value for half_width: ', 2),
+    ('fivebar_calibration', 'calibrate', ('-p', 'grid_size:=4.0'),
+     "expecting type 'INTEGER' (an integer, without a decimal point)", 2),
+    ('fivebar_calibration', 'calibrate', ('-p', 'grid_size:=0'),
+     'Parameter grid_size out of range', 2),
+    ('fivebar_calibration', 'calibrate', ('-p', 'grid_center:=[0.0]'),
+     'bad start value: grid_center needs 0 or 2 values, got 1', 2),
 ])
-def test_bad_start_configuration_stops_with_one_line(spawn, exe, args, text):
-    proc = spawn('fivebar_driver', exe, '--ros-args', *args)
+def test_bad_start_configuration_stops_with_one_line(spawn, pkg, exe, args, text, exit_code):
+    proc = spawn(pkg, exe, '--ros-args', *args)
     code = proc.proc.wait(60)
     log = proc.log()
-    assert code == 1 and text in log and '[FATAL]' in log, log
-    assert 'Traceback' not in log
+    assert code == exit_code and text in log and '[FATAL]' in log, log
+    assert 'Traceback' not in log and len(log.strip().splitlines()) == 1, log
+
+
+def test_measured_position_carries_the_stamp_of_the_ground_truth_it_measured(spawn, ros):
+    """A sample is dated when its position was true (the driver's ground-truth stamp), never
+    when it leaves the interferometer: under load the two differ by milliseconds."""
+    spawn('fivebar_driver', 'driver', *driver_args())
+    spawn('fivebar_driver', 'interferometer', *interferometer_args('-p', 'rate:=200.0'))
+    rig = Rig(ros)
+    rig.home()
+    assert ros.call(Trigger, f'{rig.interferometer}/zero').success
+    rig.wait_diag(lambda d: d['zeroed'] == 'true', 'zeroed')
+    zero_truth = conversions.point_xy(rig.fresh(rig.truth))
+    rig.command(joint_msg([0.9, 2.2]))
+    n_truth, n_meas = len(rig.truth), len(rig.measured)
+    ros.wait(lambda: len(rig.measured) > n_meas + 30, 20, 'samples')
+    truth = {(m.header.stamp.sec, m.header.stamp.nanosec): conversions.point_xy(m)
+             for m in rig.truth[max(n_truth - 50, 0):]}
+    samples = rig.measured[n_meas:]
+    for m in samples:
+        key = (m.header.stamp.sec, m.header.stamp.nanosec)
+        assert key in truth, f'sample stamped {key}: no ground truth with that stamp'
+        assert np.allclose(conversions.point_xy(m), truth[key] - zero_truth, atol=1e-12)
+
+
+def test_zero_uses_a_ground_truth_stamped_after_the_request(spawn, ros):
+    """~/zero never zeroes on a ground truth that predates the request: with the driver frozen
+    (SIGSTOP) it fails with the reason even though the last ground truth is a moment old."""
+    import os
+    import signal
+    drv = spawn('fivebar_driver', 'driver', *driver_args())
+    spawn('fivebar_driver', 'interferometer', *interferometer_args())
+    rig = Rig(ros)
+    rig.wait_diag(lambda d: d['message'].startswith('not zeroed'), 'ground truth arrives')
+    os.killpg(drv.proc.pid, signal.SIGSTOP)
+    try:
+        res = ros.call(Trigger, f'{rig.interferometer}/zero')
+    finally:
+        os.killpg(drv.proc.pid, signal.SIGCONT)
+    assert not res.success
+    assert res.message == ('cannot zero: no ground truth on sim/ground_truth stamped after the '
+                           'request within 2 s')
+    assert rig.diag()['zeroed'] == 'false'
+    res = ros.call(Trigger, f'{rig.interferometer}/zero')   # the driver runs again
+    assert res.success and res.message == 'zeroed: zero_epoch 1', res.message

@@ -103,7 +103,7 @@ def test_too_few_points(good):
     lines = good.splitlines()
     head = [line for line in lines if line.startswith('#') or line.startswith('index')]
     rows = [line for line in lines if line[:1].isdigit()]
-    _one_line_error('\n'.join(head + rows[:2]), 'too few points: 2')
+    _one_line_error('\n'.join(head + rows[:2]) + '\n', 'too few points: 2')
 
 
 def test_duplicated_points(good):

@@ -13,7 +13,8 @@
     outlier_mad_k: 5.0          # robust sigmas (MAD test per axis; 0 = off)
     max_reading: 1.0            # m: larger readings are implausible
     settle_time: 0.2            # s of robot time after arrival (wall: / driver time_scale)
-    sensor_latency: 0.005       # s wall added after settling (measurement chain latency)
+    sensor_latency: 0.0         # s wall added after settling (0: samples carry the instant
+                                # they measured; more for a sensor whose stamps lag)
     point_timeout: 30.0         # s wall per point
     sample_timeout: 1.0         # s wall without a sample = interferometer lost
     home_timeout: 120.0         # s wall for homing

@@ -7,9 +7,11 @@
 * ``calibrate --client``: the same against a calibration node already running (``--node``,
   resolved in this process's namespace, ``--ros-args -r __ns:=/robot1``): call its ``~/start``,
   follow ``~/progress``, print ``~/result``; ``--corrected-pose N`` then prints N messages of the
-  driver's ``corrected_pose``.
+  driver's ``corrected_pose``. A node that goes silent during the run (killed: no ``~/progress``
+  for ``NODE_SILENT`` s) ends the client with exit 1 and the reason.
 
-Exit codes: 0 calibrated; 1 refused or failed (the reason is printed); 2 bad arguments; 3 the
+Exit codes: 0 calibrated; 1 refused or failed (the reason is printed); 2 bad arguments or a bad
+start value (``-p grid_size:=4.0``: one line naming the parameter, no traceback); 3 the
 rig or the node was not found within ``--wait`` s; 130 interrupted (the run is cancelled first,
 so the robot stops and nothing is adopted). ``-h`` works without ROS.
 """
@@ -28,6 +30,9 @@ from typing import Sequence
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NOT_FOUND, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 FINAL_STATES = ('done', 'failed', 'cancelled')
+#: --client: seconds without ~/progress from a running node (it sends one at least every
+#: second) after which it counts as gone (killed, hung).
+NODE_SILENT = 5.0
 
 
 def parser() -> argparse.ArgumentParser:
@@ -186,7 +191,9 @@ def _corrected_poses(node, topic: str, count: int, timeout: float) -> int:
             got.append(msg)
             cond.notify_all()
 
-    sub = node.create_subscription(PoseStamped, topic, on_pose, qos.STATE)
+    # destroyed below while the executor spins: no event handlers (qos.NO_EVENTS_SUB)
+    sub = node.create_subscription(PoseStamped, topic, on_pose, qos.STATE,
+                                   event_callbacks=qos.NO_EVENTS_SUB)
     deadline = time.monotonic() + timeout
     printed = 0
     try:
@@ -221,8 +228,9 @@ def run_node(ros_args: list[str]) -> int:
             pass
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:  # a bad parameter given at start
-        _fail_line(str(exc))
+    except ValueError as exc:  # a bad start value: one FATAL line, no traceback
+        from rclpy.logging import get_logger
+        get_logger('calibrate').fatal(str(exc))
         return EXIT_USAGE
     finally:
         if node is not None:
@@ -326,11 +334,12 @@ def run_client(args: argparse.Namespace, ros_args: list[str]) -> int:
     ns = node.get_namespace().rstrip('/')
     cal = cal if cal.startswith('/') else f'{ns}/{cal}'
     cond = threading.Condition()
-    state = {'progress': None, 'results': []}
+    state = {'progress': None, 'results': [], 'heard': time.monotonic()}
 
     def on_progress(msg: DiagnosticStatus) -> None:
         with cond:
             state['progress'] = conversions.diagnostic_values(msg)
+            state['heard'] = time.monotonic()
             cond.notify_all()
 
     def on_result(msg: String) -> None:
@@ -375,14 +384,24 @@ def run_client(args: argparse.Namespace, ros_args: list[str]) -> int:
         run_id = m.group(1) if m else None
         deadline = time.monotonic() + args.timeout if args.timeout > 0 else math.inf
         result = None
+        with cond:
+            state['heard'] = time.monotonic()
         while result is None:
             with cond:
                 for r in state['results']:
                     if run_id is None or r.get('run') == run_id:
                         result = r
                 p = state['progress']
+                silent = time.monotonic() - state['heard']
                 if result is None:
                     cond.wait(0.1)
+            if result is None and silent > NODE_SILENT:
+                bar.close()
+                where = (f'{p.get(names.CAL_KEY_STATE, "?")}, point {p.get(names.CAL_KEY_POINT)} '
+                         f'of {p.get(names.CAL_KEY_TOTAL)}') if p else 'unknown state'
+                _fail_line(f'calibration node {cal} went silent during run {run_id} (no '
+                           f'progress for {silent:.0f} s; last: {where}): killed or hung')
+                return EXIT_FAILED
             if p is not None and (run_id is None or p.get('run') == run_id):
                 bar.update(p.get(names.CAL_KEY_STATE, '?'), int(p.get(names.CAL_KEY_POINT, 0)),
                            int(p.get(names.CAL_KEY_TOTAL, 0)),

@@ -12,7 +12,10 @@ the driver's ``~/status`` and parameters; never ``sim/``.
   on ``~/result``, ``~/progress`` and the log.
 * ``~/cancel`` (std_srvs/Trigger): the robot stops (driver ``~/stop``), nothing is adopted (a
   calibration already adopted during verification is rolled back), the node is ready again.
-* ``~/progress`` (DiagnosticStatus, latched): state, point, total, eta_s, running, ...
+* ``~/progress`` (DiagnosticStatus, latched): state, point, total, eta_s, running, ...; during a
+  run at least every ``PROGRESS_HEARTBEAT`` s, so a client can tell a long step (homing,
+  identification) from a node that is gone (``calibrate --client`` gives up after
+  ``NODE_SILENT`` s without one).
 * ``~/result`` (std_msgs/String JSON, latched): the last run's outcome, SI units.
 
 A run, in its own thread (the executor, spinning elsewhere, completes the futures it waits on):
@@ -30,10 +33,19 @@ continues, because readings after a break cannot be related to those before. A b
 the diagnostics (``beam`` not ok, level ERROR, or ``zero_epoch`` changed) or by samples stopping
 for ``sample_timeout``; before identifying, the node waits for a diagnostics message newer than
 the last sample, so no break can slip between the last check and the fit.
+
+Other faults end a run the same way, with the reason: the driver's parameters changed by another
+client during the run (the joint increments would mix two models), joint states or samples
+stopping (a process gone: ``no joint_states from ...`` names the driver, ``no samples from ...``
+the interferometer), samples that stay stamped before the point was reached (stale ground
+truth). Messages that cannot be measurements (not finite, absurd: a rogue publisher) are dropped
+and counted; the counts of the run are in ``~/result`` (``rejected_messages``,
+``rejected_samples``) and a warning.
 """
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import threading
@@ -68,6 +80,7 @@ from fivebar_calibration import report as report_mod
 from fivebar_calibration import settings as cfg
 from fivebar_interfaces_py import conversions, kinematics, names, qos
 from fivebar_interfaces_py.kinematics import FiveBarParams
+from fivebar_interfaces_py.parameters import START_VALUE_ERRORS, start_value_error
 
 IDLE, PREPARING, HOMING, ZEROING, SWEEPING = 'idle', 'preparing', 'homing', 'zeroing', 'sweeping'
 VERIFY_BEFORE, IDENTIFYING, ADOPTING, VERIFYING = ('verify_before', 'identifying', 'adopting',
@@ -88,10 +101,20 @@ ZERO_CHECK = 1e-4
 #: for another node commanding the driver (both cost the run's thread time at every point).
 PROGRESS_PERIOD = 0.05
 GRAPH_CHECK_PERIOD = 0.5
+#: Period (s) at which a read-only service request (get_parameters) is sent again unanswered.
+RESEND_PERIOD = 0.5
+#: Longest interval (s) between ~/progress messages while a run goes on.
+PROGRESS_HEARTBEAT = 1.0
 #: Times a point is sampled again when its reading did not follow the robot.
 FOLLOW_RETRIES = 2
 #: Velocity (rad/s) below which the driver counts as at rest (its moves end at exactly 0).
 REST_VELOCITY = 1e-12
+#: Joint states beyond these (rad, rad/s) are not a five-bar's (a rogue publisher): dropped.
+MAX_JOINT_ANGLE = 4.0 * math.pi
+MAX_JOINT_VELOCITY = 1e3
+
+
+GEOMETRY_NAMES = (names.P_HOME_POSITION, names.P_LINK_LENGTHS, names.P_LINK_LENGTHS_EXTENDED)
 
 
 class CancelledError(Exception):
@@ -130,6 +153,7 @@ class Rig:
     max_acceleration: float | None
     rate: float | None
     noise_sigma: list | None = None
+    publish_rate: float | None = None   # the driver's joint_states rate, Hz
 
 
 @dataclass
@@ -160,8 +184,11 @@ class Job:
     rejected: dict = field(default_factory=lambda: {'nonfinite': 0, 'implausible': 0,
                                                     'outliers': 0})
     progress_sent: float = -math.inf
+    progress_text: str = ''
     commanders_checked: float = -math.inf
     last_reading: tuple | None = None   # (increments rad, reading m) of the last point
+    bad0: dict = field(default_factory=dict)   # rejected message counts when the run began
+    geometry: tuple | None = None       # the driver's parameters the run expects (status)
     result: dict = field(default_factory=dict)
 
 
@@ -188,6 +215,15 @@ def _topic(ns: str, name: str) -> str:
 
 def _floats(v: Any) -> list[float]:
     return [float(x) for x in v] if v is not None else []
+
+
+def _status_geometry(values: dict[str, str]) -> tuple | None:
+    """(home, lengths, extended) as the driver's ~/status shows them, or None if it does not."""
+    try:
+        return tuple([float(x) for x in values[n].split(',') if x.strip()]
+                     for n in GEOMETRY_NAMES)
+    except (KeyError, ValueError):
+        return None
 
 
 class CalibrationNode(Node):
@@ -224,6 +260,8 @@ class CalibrationNode(Node):
         self._diag_seq = 0
         self._status: tuple[int, str, dict] | None = None
         self._status_seq = 0
+        self._status_geometry: tuple | None = None   # (home, lengths, extended) in ~/status
+        self._meas_window_time = -math.inf   # last sample the open window took (wall)
         self._job: Job | None = None
         self._last_job: Job | None = None
         self._thread: threading.Thread | None = None
@@ -257,6 +295,9 @@ class CalibrationNode(Node):
         self._pub_result = self.create_publisher(String, names.CAL_RESULT, qos.LATCHED)
         self.create_service(Trigger, names.CAL_START, self._on_start, callback_group=g)
         self.create_service(Trigger, names.CAL_CANCEL, self._on_cancel, callback_group=g)
+        self.create_timer(PROGRESS_HEARTBEAT, self._heartbeat, callback_group=g)
+        # loaded now (a second or more), so that the first ~/start answers at once
+        _identify_function()
         self._publish_progress(None, IDLE, 'ready')
         self.get_logger().info(
             f'ready: driver {self.driver}, interferometer {self.interferometer}; call '
@@ -264,32 +305,40 @@ class CalibrationNode(Node):
 
     # -- parameters ----------------------------------------------------------------------------
     def _declare(self) -> None:
+        """Declare every parameter; ValueError (one line) for a start value of the wrong type,
+        out of range or refused by its check."""
         for name, spec in cfg.PARAMETERS.items():
-            desc = ParameterDescriptor(description=cfg.description(spec),
-                                       read_only=spec.read_only,
-                                       type=_TYPES[type(spec.default)])
-            if isinstance(spec.default, float) and spec.lo is not None:
-                desc.floating_point_range = [FloatingPointRange(
-                    from_value=float(spec.lo), to_value=float(spec.hi), step=0.0)]
-            elif isinstance(spec.default, int) and not isinstance(spec.default, bool) \
-                    and spec.lo is not None:
-                desc.integer_range = [IntegerRange(from_value=int(spec.lo),
-                                                   to_value=int(spec.hi), step=1)]
-            if isinstance(spec.default, list):
-                # an empty list has no type of its own in rclpy: declare the type, then the value
-                self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, desc)
-                if self.get_parameter_or(name).type_ == Parameter.Type.NOT_SET:
-                    self._internal.ok = True
-                    try:
-                        self.set_parameters([Parameter(name, Parameter.Type.DOUBLE_ARRAY,
-                                                       [float(v) for v in spec.default])])
-                    finally:
-                        self._internal.ok = False
-            else:
-                self.declare_parameter(name, spec.default, desc)
+            try:
+                self._declare_one(name, spec)
+            except START_VALUE_ERRORS as exc:
+                raise ValueError(start_value_error(name, exc)) from None
             reason = cfg.check(name, self._value(name))
             if reason:
-                raise ValueError(f'parameter {reason}')
+                raise ValueError(f'bad start value: {reason}')
+
+    def _declare_one(self, name: str, spec: cfg.Spec) -> None:
+        desc = ParameterDescriptor(description=cfg.description(spec),
+                                   read_only=spec.read_only,
+                                   type=_TYPES[type(spec.default)])
+        if isinstance(spec.default, float) and spec.lo is not None:
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.lo), to_value=float(spec.hi), step=0.0)]
+        elif isinstance(spec.default, int) and not isinstance(spec.default, bool) \
+                and spec.lo is not None:
+            desc.integer_range = [IntegerRange(from_value=int(spec.lo),
+                                               to_value=int(spec.hi), step=1)]
+        if isinstance(spec.default, list):
+            # an empty list has no type of its own in rclpy: declare the type, then the value
+            self.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, desc)
+            if self.get_parameter_or(name).type_ == Parameter.Type.NOT_SET:
+                self._internal.ok = True
+                try:
+                    self.set_parameters([Parameter(name, Parameter.Type.DOUBLE_ARRAY,
+                                                   [float(v) for v in spec.default])])
+                finally:
+                    self._internal.ok = False
+        else:
+            self.declare_parameter(name, spec.default, desc)
 
     def _value(self, name: str) -> Any:
         v = self.get_parameter(name).value
@@ -339,6 +388,8 @@ class CalibrationNode(Node):
         try:
             q = conversions.joint_positions(msg)
             v = conversions.joint_velocities(msg)
+            if np.max(np.abs(q)) > MAX_JOINT_ANGLE or np.max(np.abs(v)) > MAX_JOINT_VELOCITY:
+                raise ValueError('implausible joint state')
         except ValueError:
             with self._cond:
                 self._bad['joint_states'] += 1
@@ -362,7 +413,8 @@ class CalibrationNode(Node):
             if xy is None:
                 self._bad['measured_position'] += 1
             if self._window is not None:
-                self._window.offer(stamp, xy)
+                if self._window.offer(stamp, xy):
+                    self._meas_window_time = self._meas_time
                 self._cond.notify_all()
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
@@ -378,9 +430,12 @@ class CalibrationNode(Node):
 
     def _on_status(self, msg: DiagnosticStatus) -> None:
         level = msg.level[0] if isinstance(msg.level, (bytes, bytearray)) else int(msg.level)
+        values = conversions.diagnostic_values(msg)
+        geometry = _status_geometry(values)
         with self._cond:
             self._status_seq += 1
-            self._status = (level, msg.message, conversions.diagnostic_values(msg))
+            self._status = (level, msg.message, values)
+            self._status_geometry = geometry
             self._cond.notify_all()
 
     # -- services ------------------------------------------------------------------------------
@@ -390,7 +445,8 @@ class CalibrationNode(Node):
             job = self._job
             if job is not None:
                 return None, f'already running: {job.state}, point {job.point} of {job.total}'
-            job = Job(self.settings, persist.utc_stamp(), persist.iso_now())
+            job = Job(self.settings, persist.utc_stamp(), persist.iso_now(),
+                      bad0=dict(self._bad))
             # completed by the worker once the checks before motion are done
             job.prepared_future = Future(executor=self.executor)
             job.prepared_future.add_done_callback(_no_op)  # wakes the executor when done
@@ -407,6 +463,7 @@ class CalibrationNode(Node):
         service calls; this callback only awaits its verdict, so the executor keeps running."""
         job, reason = self._begin()
         if job is None:
+            self.get_logger().warning(f'start refused: {reason}')
             response.success, response.message = False, reason
             return response
         response.success, response.message = await job.prepared_future
@@ -458,29 +515,51 @@ class CalibrationNode(Node):
             finally:
                 self._joint_waiters -= joints
 
-    def _call(self, job: Job, client, request, timeout: float, what: str):
-        """Call a service from the worker thread; RunError when absent or silent."""
+    def _call(self, job: Job, client, request, timeout: float, what: str,
+              resend: float = 0.0):
+        """Call a service from the worker thread; RunError when absent or silent.
+
+        ``resend`` (s, idempotent requests only): send the request again while no answer came.
+        A server restarted a moment ago (its process killed) can still count as available
+        through the dead one, which DDS forgets only when its lease runs out: a request sent
+        before the new server was matched reaches nobody who answers.
+        """
         self._wait(job, client.service_is_ready, timeout, f'{what} ({client.srv_name})')
-        future = client.call_async(request)
 
         def wake(_future) -> None:
             with self._cond:
                 self._cond.notify_all()
 
-        future.add_done_callback(wake)
+        futures: list = []
+        deadline = time.monotonic() + timeout
         try:
-            self._wait(job, future.done, timeout, f'an answer from {client.srv_name}')
-        except (CancelledError, RunError):
-            future.cancel()
-            raise
-        result = future.result()
+            while True:
+                future = client.call_async(request)
+                future.add_done_callback(wake)
+                futures.append(future)
+                left = deadline - time.monotonic()
+                step = min(resend, left) if resend > 0 else left
+                try:
+                    done = self._wait(job, lambda: next((f for f in futures if f.done()), None),
+                                      max(step, 0.0), f'an answer from {client.srv_name}')
+                    break
+                except RunError:
+                    if time.monotonic() >= deadline:
+                        raise RunError(f'timed out after {timeout:g} s waiting for an answer '
+                                       f'from {client.srv_name}') from None
+        finally:
+            for f in futures:
+                if not f.done():
+                    f.cancel()
+        result = done.result()
         if result is None:
             raise RunError(f'no answer from {client.srv_name}')
         return result
 
     def _get_params(self, job: Job, client, names_: Sequence[str], timeout: float,
                     what: str) -> dict[str, Any]:
-        res = self._call(job, client, GetParameters.Request(names=list(names_)), timeout, what)
+        res = self._call(job, client, GetParameters.Request(names=list(names_)), timeout, what,
+                         resend=RESEND_PERIOD)
         out = {}
         for n, v in zip(names_, res.values, strict=False):
             if v.type != ParameterType.PARAMETER_NOT_SET:
@@ -499,18 +578,22 @@ class CalibrationNode(Node):
 
     # -- progress ------------------------------------------------------------------------------
     def _publish_progress(self, job: Job | None, state: str, message: str = '',
-                          throttle: bool = False) -> None:
-        """Publish ~/progress; ``throttle``: at most every PROGRESS_PERIOD within a state."""
+                          throttle: bool = False, heartbeat: bool = False) -> None:
+        """Publish ~/progress; ``throttle``: at most every PROGRESS_PERIOD within a state;
+        ``heartbeat``: the same again from the heartbeat timer, which never sets the state (the
+        run's thread may be changing it)."""
         now = time.monotonic()
         if throttle and job is not None and job.state == state and \
                 now - job.progress_sent < PROGRESS_PERIOD:
             return
         if job is not None:
             job.progress_sent = now
+            job.progress_text = message
         values: dict[str, Any] = {names.CAL_KEY_STATE: state,
                                   names.CAL_KEY_RUNNING: 'false' if state in FINAL else 'true'}
         if job is not None:
-            job.state = state
+            if not heartbeat:
+                job.state = state
             values.update({names.CAL_KEY_POINT: job.point, names.CAL_KEY_TOTAL: job.total,
                            names.CAL_KEY_ETA: round(job.eta, 3) if math.isfinite(job.eta)
                            else 'nan',
@@ -524,6 +607,15 @@ class CalibrationNode(Node):
             if state == CANCELLED else DiagnosticStatus.OK
         self._pub_progress.publish(conversions.diagnostic_status(
             self.get_fully_qualified_name(), level, message or state, values, 'fivebar'))
+
+    def _heartbeat(self) -> None:
+        """~/progress again while a run is quiet (homing, identifying): the node is alive."""
+        with self._cond:
+            job = self._job
+            if job is None or job.state in FINAL or \
+                    time.monotonic() - job.progress_sent < PROGRESS_HEARTBEAT:
+                return
+            self._publish_progress(job, job.state, job.progress_text, heartbeat=True)
 
     def _eta(self, job: Job) -> None:
         done = len(job.point_times)
@@ -580,10 +672,13 @@ class CalibrationNode(Node):
             except RunError:
                 raise RefusedError(f'{what} not found (no {client.srv_name} service within '
                                    f'{s.discovery_timeout:g} s)') from None
+        # first of all: the driver must be free (and again below, after the slow part)
+        self._check_free()
         dn = [names.P_HOME_POSITION, names.P_LINK_LENGTHS, names.P_LINK_LENGTHS_EXTENDED,
               names.P_NOMINAL_HOME, names.P_NOMINAL_LENGTHS, names.P_JOINT_LOWER,
               names.P_JOINT_UPPER, names.P_SINGULARITY_MARGIN, names.P_COUNTS_PER_REV,
-              names.P_TIME_SCALE, names.P_MAX_VELOCITY, names.P_MAX_ACCELERATION]
+              names.P_TIME_SCALE, names.P_MAX_VELOCITY, names.P_MAX_ACCELERATION,
+              names.P_PUBLISH_RATE]
         d = self._get_params(job, self._cl_dget, dn, t, f'the driver {self.driver}')
         if names.P_HOME_POSITION not in d or names.P_LINK_LENGTHS not in d:
             raise RefusedError(f'the driver {self.driver} has no {names.P_HOME_POSITION} / '
@@ -612,13 +707,14 @@ class CalibrationNode(Node):
                   d.get(names.P_JOINT_LOWER), d.get(names.P_JOINT_UPPER),
                   2.0 * math.pi / cpr if cpr else 0.0, float(d.get(names.P_TIME_SCALE, 1.0)),
                   d.get(names.P_MAX_VELOCITY), d.get(names.P_MAX_ACCELERATION),
-                  i.get(names.P_RATE))
+                  i.get(names.P_RATE), publish_rate=d.get(names.P_PUBLISH_RATE))
         if diag is not None and 'noise_sigma' in diag[1]:
             try:
                 rig.noise_sigma = [float(x) for x in diag[1]['noise_sigma'].split(',')]
             except ValueError:
                 pass
         job.rig = rig
+        job.geometry = (_floats(home), _floats(lengths), _floats(ext))
         try:
             plan = sweep_plan.make_plan(s.plan_spec(), nominal, rig.margin, home, rig.lower,
                                         rig.upper, _optimal_selector(s.mode, s.param_set))
@@ -626,17 +722,7 @@ class CalibrationNode(Node):
             raise RefusedError(str(exc)) from None
         job.plan = plan
         job.total = plan.size + (2 * plan.verify_points.shape[0] if s.adopt else 0)
-        # the driver must be free: not moving or homing, and nobody else commanding it
-        with self._cond:
-            status = self._status
-        if status is not None and status[2].get('state') in ('moving', 'homing'):
-            raise RefusedError(f'the driver {self.driver} is busy ({status[2]["state"]}): another '
-                               'client is using it')
-        others = self._other_commanders()
-        if others:
-            raise RefusedError(f'another node ({", ".join(others)}) is commanding '
-                               f'{self._joint_command_topic}; calibrations of one driver never '
-                               'interleave')
+        self._check_free()
         try:
             job.out_dir = persist.output_dir(s.output_dir, self.get_namespace())
             job.run_dir = persist.run_dir(job.out_dir, job.stamp)
@@ -651,10 +737,26 @@ class CalibrationNode(Node):
             job.timing['budget_per_point'] = (budget['total'] / rig.time_scale + dwell) \
                 / max(plan.size, 1)
         self._eta(job)
+        # created here and destroyed at the end of the run, from this thread while the
+        # executor spins: without event handlers (see qos.NO_EVENTS_PUB)
         self._pub_cmd = self.create_publisher(JointState, self._joint_command_topic,
-                                              qos.COMMAND)
+                                              qos.COMMAND, event_callbacks=qos.NO_EVENTS_PUB)
         self._pub_pose = self.create_publisher(PoseStamped, self._target_pose_topic,
-                                               qos.COMMAND)
+                                               qos.COMMAND, event_callbacks=qos.NO_EVENTS_PUB)
+
+    def _check_free(self) -> None:
+        """RefusedError unless the driver is free: not moving or homing, nobody else
+        commanding it."""
+        with self._cond:
+            status = self._status
+        if status is not None and status[2].get('state') in ('moving', 'homing'):
+            raise RefusedError(f'the driver {self.driver} is busy ({status[2]["state"]}): another '
+                               'client is using it')
+        others = self._other_commanders()
+        if others:
+            raise RefusedError(f'another node ({", ".join(others)}) is commanding '
+                               f'{self._joint_command_topic}; calibrations of one driver never '
+                               'interleave')
 
     def _other_commanders(self) -> list[str]:
         me = self.get_fully_qualified_name()
@@ -678,8 +780,12 @@ class CalibrationNode(Node):
         if 'WARNING' in res.message or 'risk' in res.message:
             job.warnings.append(f'homing: {res.message}')
         tol = self._tolerance(s, rig)
-        self._wait(job, lambda: self._at_rest(rig.home, tol), s.point_timeout,
-                   'the driver at rest at home after homing')
+
+        def at_home():
+            self._check_geometry(job, 'homing')   # else a changed home never looks like home
+            return self._at_rest(rig.home, tol)
+
+        self._wait(job, at_home, s.point_timeout, 'the driver at rest at home after homing')
         job.timing['homing_s'] = time.monotonic() - t_start
         # zero the interferometer at home (also clears an earlier beam interruption), once it
         # has settled and the measurement chain has caught up with the robot at rest
@@ -784,6 +890,9 @@ class CalibrationNode(Node):
             self._publish_progress(job, ADOPTING, f'setting the calibration on {self.driver}')
             self._wait(job, lambda: self._at_rest(None, tol), s.point_timeout,
                        'the driver at rest before adoption')
+            with self._cond:
+                self._check_faults(job, 'adoption')
+            job.geometry = None   # the status changes with the write
             reason = self._set_driver(job, values, s.service_timeout)
             if reason:
                 raise RunError(f'driver refused the calibration: {reason}')
@@ -794,6 +903,13 @@ class CalibrationNode(Node):
                 if not np.allclose(got.get(n, []), v, rtol=0.0, atol=1e-15) or \
                         len(got.get(n, [])) != len(v):
                     raise RunError(f'the driver reports {n} = {got.get(n)} after adopting {v}')
+            # from now on the driver's status must show the adopted values
+            job.geometry = (_floats(got[names.P_HOME_POSITION]),
+                            _floats(got[names.P_LINK_LENGTHS]),
+                            _floats(got.get(names.P_LINK_LENGTHS_EXTENDED, [])))
+            self._wait(job, lambda: self._status_geometry is None or
+                       self._status_geometry == job.geometry, s.service_timeout,
+                       f'the status of {self.driver} to show the adopted parameters')
             self.get_logger().info(f'adopted by {self.driver}: ' + ', '.join(
                 f'{n} = {v}' for n, v in values.items() if v))
 
@@ -824,6 +940,7 @@ class CalibrationNode(Node):
 
         # persist (only now: a run that fails never writes calibration.yaml)
         self._publish_progress(job, PERSISTING, f'writing {job.out_dir}')
+        self._note_rejections(job)
         t_p = time.monotonic()
         try:
             self._persist(job, values, sweep, rep)
@@ -854,7 +971,8 @@ class CalibrationNode(Node):
         self._eta(job)
 
     def _check_faults(self, job: Job, label: str) -> None:
-        """Raise when the interferometer lost its zero or another node commands the driver."""
+        """Raise when the interferometer lost its zero or the driver's parameters changed."""
+        self._check_geometry(job, label)
         diag = self._diag
         if diag is not None:
             level, values = diag[0], diag[1]
@@ -866,6 +984,16 @@ class CalibrationNode(Node):
                 raise BeamBreakError(f'interferometer re-zeroed during the sweep at {label} '
                                      f'(zero_epoch {job.epoch} -> {values.get("zero_epoch")}): '
                                      'readings would mix two zeros; calibration stopped')
+
+    def _check_geometry(self, job: Job, label: str) -> None:
+        """RunError when the driver's status shows other parameters than the run expects."""
+        got = self._status_geometry
+        if job.geometry is not None and got is not None and got != job.geometry:
+            changed = ', '.join(f'{n} = {b}' for n, a, b in zip(GEOMETRY_NAMES, job.geometry,
+                                                                 got, strict=True) if a != b)
+            raise RunError(f'the parameters of {self.driver} changed during the run at {label} '
+                           f'({changed}; another client wrote them): the joint increments would '
+                           'mix two models; calibration stopped')
 
     def _check_no_break(self, job: Job) -> None:
         """Wait for diagnostics newer than the last sample and check the zero survived."""
@@ -915,7 +1043,7 @@ class CalibrationNode(Node):
                     str(st[2].get('last_command', '')).startswith('refused'):
                 raise RunError(f'driver refused the move to {label}: {st[2]["last_command"]}')
             silent = time.monotonic() - max(self._js_time, t0)
-            if silent > max(1.0, s.sample_timeout):
+            if silent > self._silence(s, rig):
                 raise RunError(f'no joint_states from {self.driver} for {silent:.1f} s while '
                                f'moving to {label} (is the driver running?)')
             if self._js_seq == seq0:
@@ -971,6 +1099,11 @@ class CalibrationNode(Node):
         sigma = float(np.max(reading.std)) / math.sqrt(max(reading.n, 1)) + 1e-9
         return sampling.follows(step[1] - step[0], reading.mean - prev_mean, sigma)
 
+    def _silence(self, s: cfg.Settings, rig: Rig) -> float:
+        """Wall time (s) without joint_states after which the driver counts as gone."""
+        rate = rig.publish_rate or 0.0
+        return max(1.0, s.sample_timeout, 5.0 / rate if rate > 0 else 0.0)
+
     def _settle_wall(self, s: cfg.Settings, rig: Rig) -> float:
         """Wall time from arrival to the first sample that counts: the settle time in robot
         time (scaled by the driver's time_scale) plus the measurement chain's latency."""
@@ -990,8 +1123,18 @@ class CalibrationNode(Node):
             self._check_faults(job, label)
             if window.done():
                 return True
-            quiet = time.monotonic() - max(self._meas_time, opened)
+            now = time.monotonic()
+            silent = now - max(self._js_time, opened)
+            if silent > self._silence(s, job.rig):
+                raise RunError(f'no joint_states from {self.driver} for {silent:.1f} s at '
+                               f'{label} (is the driver running?)')
+            quiet = now - max(self._meas_window_time, opened)
             if quiet > s.sample_timeout:
+                if now - self._meas_time < s.sample_timeout:
+                    raise RunError(
+                        f'samples from {self.interferometer} at {label} stay stamped before '
+                        f'the point was reached ({window.early} stale, none new for '
+                        f'{quiet:.2f} s): its ground truth is old (is the driver running?)')
                 raise RunError(f'no samples from {self.interferometer} for {quiet:.2f} s at '
                                f'{label} (is it running? beam: '
                                f'{(self._diag or (0, {}))[1].get("beam", "unknown")})')
@@ -1197,7 +1340,7 @@ class CalibrationNode(Node):
             'mode': s.mode, 'method': s.method, 'param_set': s.param_set,
             'adopted': job.adopted, 'warnings': list(job.warnings),
             'rejected_samples': dict(job.rejected),
-            'rejected_messages': dict(self._bad),
+            'rejected_messages': {k: v - job.bad0.get(k, 0) for k, v in self._bad.items()},
             'timing': dict(job.timing),
         }
         if job.rig is not None:
@@ -1211,6 +1354,21 @@ class CalibrationNode(Node):
         return persist.to_jsonable(out)
 
     # -- ending a run --------------------------------------------------------------------------
+    def _note_rejections(self, job: Job) -> None:
+        """A warning (result and log) when messages or samples were dropped during the run."""
+        bad = {k: v - job.bad0.get(k, 0) for k, v in self._bad.items()}
+        parts = [f'{n} {k} message(s)' for k, n in bad.items() if n]
+        samples = {k: n for k, n in job.rejected.items() if n}
+        # a few MAD outliers are the noise's own tails: worth a warning only next to the rest
+        if parts or set(samples) - {'outliers'}:
+            if samples:
+                parts.append('samples at the points: ' + ', '.join(f'{n} {k}'
+                                                                   for k, n in samples.items()))
+            text = ('rejected (not finite, implausible or outliers; never used): '
+                    + '; '.join(parts))
+            job.warnings.append(text)
+            self.get_logger().warning(text)
+
     def _finish(self, job: Job, state: str, message: str) -> None:
         job.state = state
         result = self._result_dict(job, True, message)
@@ -1226,6 +1384,7 @@ class CalibrationNode(Node):
                 message += f'; the driver could not be stopped: {exc}'
         if job.adopted:
             message += self._roll_back(job)
+        self._note_rejections(job)
         job.state = state
         (log.warning if state == CANCELLED else log.error)(message)
         result = self._result_dict(job, False, message)
@@ -1274,6 +1433,11 @@ class CalibrationNode(Node):
             if pub is not None:
                 self.destroy_publisher(pub)
         self._pub_cmd = self._pub_pose = None
+        # a run leaves reference cycles behind (matplotlib figures above all, closed but not
+        # freed): collect them now rather than whenever the collector's thresholds say, so
+        # that back-to-back runs hold steady memory (bench/bench_soak.py: +17 % over 20 runs
+        # without this)
+        gc.collect()
         with self._cond:
             self._publish_progress(job, state, message)
             self._last_job = job

@@ -211,6 +211,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise UsageError('--kfold must be at least 2')
         nominal = load_nominal(args.nominal) if args.nominal else None
         sweep = read_sweep(args.input)
+        if sweep.meta.get('torn_row'):
+            print(f'{PROG}: warning: {args.input}: {sweep.meta["torn_row"]}', file=sys.stderr)
         rep = facade.identify(sweep, method=args.method, param_set=args.params, mode=args.mode,
                               nominal=nominal, robust=args.robust,
                               weighted=not args.unweighted, solver=args.solver)

@@ -13,7 +13,10 @@ ROS_HOME defaulting to ``~/.ros``; a namespaced node adds its namespace, e.g.
 
 Every file that replaces another goes through ``atomic_write``: a temporary file in the same
 folder, fsync, ``os.replace``, fsync of the folder, so a reader (or a driver starting after a
-power cut) sees the old or the new complete version, never a mix.
+power cut) sees the old or the new complete version, never a mix (tests/test_durability.py
+SIGKILLs a writer at random moments to show it). A writer killed before its rename leaves its
+temporary file (``.<name>.*.tmp``) behind; ``write_calibration`` removes such leftovers once
+they are ``STALE_TEMP_AGE`` old (a younger one may belong to a writer still at work).
 """
 
 from __future__ import annotations
@@ -29,6 +32,8 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
+from fivebar_interfaces_py.names import CALIBRATION_FILE_COMPLETE, CALIBRATION_FILE_END
+
 PACKAGE_DIR = 'fivebar_calibration'
 CALIBRATION_FILE = 'calibration.yaml'
 HISTORY_DIR = 'history'
@@ -38,6 +43,8 @@ SWEEP_FILE = 'sweep.csv'
 REPORT_MD = 'report.md'
 REPORT_JSON = 'report.json'
 FILE_MODE = 0o644
+#: Age (s) after which a temporary file of atomic_write is a dead writer's leftover.
+STALE_TEMP_AGE = 3600.0
 
 
 def ros_home(env: Mapping[str, str] | None = None) -> Path:
@@ -100,6 +107,22 @@ def atomic_write(path: Path | str, data: str | bytes) -> Path:
     return path
 
 
+def remove_stale_temps(folder: Path | str, name: str, age: float = STALE_TEMP_AGE) -> int:
+    """Remove atomic_write's temporary files for ``name`` (a glob) in ``folder`` older than
+    ``age`` s (left by a writer killed before its rename); returns how many were removed."""
+    import time
+    now = time.time()
+    removed = 0
+    for tmp in Path(folder).glob(f'.{name}.*.tmp'):
+        try:
+            if now - tmp.stat().st_mtime >= age:
+                tmp.unlink()
+                removed += 1
+        except FileNotFoundError:   # another writer's rename or cleanup got there first
+            pass
+    return removed
+
+
 def atomic_symlink(link: Path, target: str) -> None:
     """Point ``link`` at ``target`` (a relative path) atomically."""
     tmp = link.with_name(f'.{link.name}.{os.getpid()}.tmp')
@@ -131,11 +154,12 @@ def calibration_yaml(driver_fqn: str, home_position: Sequence[float],
         'link_lengths_extended': [float(v) for v in (link_lengths_extended or [])],
     }
     head = '# fivebar calibration for the driver (--params-file format; rad, m)\n'
+    head += CALIBRATION_FILE_COMPLETE + '\n'
     for k, v in (comment or {}).items():
         head += f'# {k}: {v}\n'
     body = yaml.safe_dump({params_file_key(driver_fqn): {'ros__parameters': params}},
                           default_flow_style=None, sort_keys=False)
-    return head + body
+    return head + body + CALIBRATION_FILE_END + '\n'
 
 
 def load_calibration_yaml(path: Path | str, driver_fqn: str) -> dict[str, list[float]]:
@@ -155,6 +179,8 @@ def write_calibration(out_dir: Path, text: str, stamp: str) -> tuple[Path, Path]
     out_dir = Path(out_dir)
     copy = atomic_write(out_dir / HISTORY_DIR / f'calibration-{stamp}.yaml', text)
     main = atomic_write(out_dir / CALIBRATION_FILE, text)
+    remove_stale_temps(out_dir, CALIBRATION_FILE)
+    remove_stale_temps(out_dir / HISTORY_DIR, 'calibration-*.yaml')
     return main, copy
 
 

@@ -100,11 +100,13 @@ class SampleWindow:
         if self.max_samples <= 0:
             self.max_samples = 3 * self.count + 10
 
-    def offer(self, stamp: float, xy) -> None:
+    def offer(self, stamp: float, xy) -> bool:
+        """Take a sample; False when it is stamped before ``start`` (and ignored)."""
         if stamp < self.start:
             self.early += 1
-            return
+            return False
         self.raw.append((math.nan, math.nan) if xy is None else (float(xy[0]), float(xy[1])))
+        return True
 
     @property
     def exhausted(self) -> bool:

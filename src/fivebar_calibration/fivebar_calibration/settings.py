@@ -55,9 +55,10 @@ PARAMETERS: dict[str, Spec] = {
     names.P_CAL_SETTLE_TIME: Spec(0.2, 's', 'wait after arrival before sampling, in robot time '
                                   "(divided by the driver's time_scale when it has one)", 0.0,
                                   60.0),
-    names.P_CAL_SENSOR_LATENCY: Spec(0.005, 's', 'extra wall time after settling before '
-                                     "samples count (the measurement chain's latency)", 0.0,
-                                     10.0),
+    names.P_CAL_SENSOR_LATENCY: Spec(0.0, 's', 'extra wall time after settling before '
+                                     'samples count; 0 when the sensor stamps each sample with '
+                                     'the instant it measured (the simulated interferometer '
+                                     'does), more for a sensor whose stamps lag', 0.0, 10.0),
     names.P_CAL_POINT_TIMEOUT: Spec(30.0, 's', 'wall time allowed per point (move, settle, '
                                     'samples) before the calibration fails', 0.01, 3600.0),
     names.P_CAL_SAMPLE_TIMEOUT: Spec(1.0, 's', 'wall time without a valid sample before the '
@@ -127,7 +128,7 @@ def check(name: str, value: Any) -> str | None:
     elif isinstance(d, float):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return f'{name} must be a number'
-        if not math.isfinite(float(value)):
+        if isinstance(value, float) and not math.isfinite(value):
             return f'{name} must be finite'
     elif isinstance(d, str):
         if not isinstance(value, str):
@@ -140,6 +141,8 @@ def check(name: str, value: Any) -> str | None:
             values = [float(v) for v in value]
         except (TypeError, ValueError):
             return f'{name} must be a list of numbers'
+        except OverflowError:   # an integer beyond any double
+            return f'{name} must be finite'
         if not all(math.isfinite(v) for v in values):
             return f'{name} must be finite'
         if spec.length and len(values) not in spec.length:
@@ -148,10 +151,16 @@ def check(name: str, value: Any) -> str | None:
         if name in (names.P_CAL_POINTS, names.P_CAL_VERIFY_LIST) and len(values) % 2:
             return f'{name} needs x, y pairs, got {len(values)} values'
         return None
-    v = float(value)
-    if spec.lo is not None and v < spec.lo or spec.hi is not None and v > spec.hi:
-        return f'{name} must be in [{spec.lo:g}, {spec.hi:g}] {spec.unit}, got {value}'.rstrip()
+    # compared as given: an int against the float limits is exact and never overflows
+    if spec.lo is not None and value < spec.lo or spec.hi is not None and value > spec.hi:
+        return (f'{name} must be in [{spec.lo:g}, {spec.hi:g}] {spec.unit}, got '
+                f'{_show(value)}').rstrip()
     return None
+
+
+def _show(value: Any) -> str:
+    return repr(value) if not isinstance(value, int) or abs(value) < 10 ** 30 \
+        else 'an integer of more than 30 digits'
 
 
 @dataclass(frozen=True)
@@ -168,7 +177,7 @@ class Settings:
     outlier_mad_k: float = 5.0
     max_reading: float = 1.0
     settle_time: float = 0.2
-    sensor_latency: float = 0.005
+    sensor_latency: float = 0.0
     point_timeout: float = 30.0
     sample_timeout: float = 1.0
     home_timeout: float = 120.0

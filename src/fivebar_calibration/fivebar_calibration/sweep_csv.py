@@ -20,6 +20,11 @@ kept as strings. Missing nominal values default to the paper's nominal model (me
 * ``read_sweep(path)`` / ``parse_sweep(text)``: a ``Sweep``, or ``SweepFileError`` (a ValueError)
   with a one-line message for any bad file: unreadable, bad meta, missing columns, malformed or
   non-finite values, too few points, duplicated or unreachable points. Nothing else escapes.
+
+A file the writer was interrupted in (a crash, a power cut while it was appending) ends without
+a newline: its last row is incomplete, whether it happens to parse or not (a number cut short
+still reads as a number). In a fivebar file (``# fivebar_sweep`` meta) such a row is dropped and
+``meta['torn_row']`` says so; the rows before it, each complete and synced, are read as usual.
 """
 
 from __future__ import annotations
@@ -351,9 +356,16 @@ def parse_sweep(text: str, name: str = '<sweep>') -> Sweep:
     pos = [header.index(c) for c in COLUMNS]
     width = len(header)
     rows, linenos = [], []
+    # the writer ends every row with a newline: a last line without one is a torn write
+    torn = 'fivebar_sweep' in meta and not text.endswith(('\n', '\r')) and \
+        len(lines) > header_line
     for lineno in range(header_line + 1, len(lines) + 1):
         s = lines[lineno - 1].strip()
         if not s or s.startswith('#'):
+            continue
+        if torn and lineno == len(lines):
+            meta['torn_row'] = (f'line {lineno} dropped: the file ends in the middle of a row '
+                                '(the writer was interrupted)')
             continue
         fields = s.split(',')
         if len(fields) != width:

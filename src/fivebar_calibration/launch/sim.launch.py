@@ -45,5 +45,5 @@ def generate_launch_description() -> LaunchDescription:
         Node(package='fivebar_calibration', executable='calibrate', name='fivebar_calibration',
              namespace=namespace, output='screen',
              parameters=[str(cal_config / 'calibration.yaml'), {
-                 'discovery_timeout': 30.0, 'sensor_latency': 0.02}]),
+                 'discovery_timeout': 30.0}]),
     ])

@@ -4,6 +4,13 @@ Thin: the measurement model and the beam state live in ``interferometer_model``.
 plant's true end point on ``sim/ground_truth`` (simulated sensors only) and publishes
 ``measured_position`` at ``rate``; see docs/CONTRACT.md.
 
+Time: a sample measures the newest ground truth received and carries that ground truth's stamp
+(the simulation instant the driver describes), not the time it is published, so a sample is
+never dated later than the position it shows however late it leaves (load, high time_scale).
+``~/zero`` zeroes on a ground truth stamped at or after the request (it waits up to
+``ZERO_TIMEOUT``), never on the last one received, which a busy executor may have taken from
+its queue long after it was sent (the driver and this node share one ROS clock).
+
 The beams see the rig's frame rotation: ``sim_profile``'s ``frame_rotation`` (when a profile is
 given) plus ``beam_misalignment``. Pass the driver's ``sim_profile`` to both nodes to simulate a
 profile's rotation.
@@ -18,8 +25,11 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
+from rclpy.time import Time
 from std_srvs.srv import Trigger
 
 from fivebar_driver import params
@@ -40,6 +50,9 @@ SUMMARY = ('interferometer: simulated two-beam laser interferometer reading sim/
            'sim/ground_truth (sub). Services: ~/zero, ~/interrupt_beam.')
 #: Ground truth older than this (wall s) is not measured: the driver is gone.
 GROUND_TRUTH_TIMEOUT = 2.0
+#: Wall time (s) ~/zero waits for a ground truth stamped after the request (the driver's
+#: slowest publish_rate is 1 Hz).
+ZERO_TIMEOUT = 2.0
 DIAGNOSTICS_PERIOD = 1.0  # s; also published on every change
 
 
@@ -63,7 +76,9 @@ class InterferometerNode(Node):
         self.model.set_blocked(value(self, names.P_BEAM_INTERRUPTED))
         self.samples = 0
         self.truth: np.ndarray | None = None
+        self.truth_stamp = None            # builtin_interfaces/Time of self.truth
         self.truth_time = -np.inf
+        self._zero_waiters: list[tuple[int, Future]] = []   # (request time ns, future)
         self._last_diag = None
 
         self.add_on_set_parameters_callback(self._check_parameters)
@@ -74,7 +89,9 @@ class InterferometerNode(Node):
                                               event_callbacks=NO_EVENTS_PUB)
         self.create_subscription(PointStamped, names.SIM_GROUND_TRUTH, self._on_truth,
                                  qos.SENSOR, event_callbacks=NO_EVENTS_SUB)
-        self.create_service(Trigger, names.ZERO, self._on_zero)
+        # the zero answer waits for the next ground truth: it must not hold the default group
+        self.create_service(Trigger, names.ZERO, self._on_zero,
+                            callback_group=ReentrantCallbackGroup())
         self.create_service(Trigger, names.INTERRUPT_BEAM, self._on_interrupt)
         self.timer = None
         self._start_timer()
@@ -117,8 +134,13 @@ class InterferometerNode(Node):
         except ValueError:
             return
         was_fresh = self._truth_fresh()
-        self.truth, self.truth_time = xy, time.monotonic()
+        self.truth, self.truth_stamp, self.truth_time = xy, msg.header.stamp, time.monotonic()
         self.model.observe(xy)
+        if self._zero_waiters:
+            stamp = Time.from_msg(msg.header.stamp).nanoseconds
+            for asked, w in self._zero_waiters:
+                if stamp >= asked and not w.done():
+                    w.set_result(xy)
         if not was_fresh:
             self._publish_diagnostics()
 
@@ -133,18 +155,38 @@ class InterferometerNode(Node):
         reading = self.model.read(self.truth)
         if reading is None:
             return
-        self.pub.publish(conversions.point_stamped(self.get_clock().now().to_msg(), reading,
+        # stamped when the measured position was true, not when it is sent
+        self.pub.publish(conversions.point_stamped(self.truth_stamp, reading,
                                                    names.INTERFEROMETER_FRAME))
         self.samples += 1
 
-    def _on_zero(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        if not self._truth_fresh():
+    async def _on_zero(self, request: Trigger.Request,
+                       response: Trigger.Response) -> Trigger.Response:
+        # zero where the robot is now: on a ground truth of now or later, not the last one taken
+        waiter = Future()
+        entry = (self.get_clock().now().nanoseconds, waiter)
+        self._zero_waiters.append(entry)
+
+        def expire() -> None:
+            if not waiter.done():
+                waiter.set_result(None)
+
+        timer = self.create_timer(ZERO_TIMEOUT, expire, callback_group=ReentrantCallbackGroup())
+        try:
+            point = await waiter
+        finally:
+            timer.cancel()
+            self.destroy_timer(timer)
+            self._zero_waiters.remove(entry)
+        if point is None:
             response.success = False
-            response.message = f'cannot zero: no ground truth on {names.SIM_GROUND_TRUTH}'
+            response.message = (f'cannot zero: no ground truth on {names.SIM_GROUND_TRUTH} '
+                                f'stamped after the request within {ZERO_TIMEOUT:g} s')
+            self.get_logger().error(response.message)
             return response
         if value(self, names.P_BEAM_INTERRUPTED):
             self.set_parameters([Parameter(names.P_BEAM_INTERRUPTED, value=False)])
-        self.model.zero(self.truth)
+        self.model.zero(point)
         response.success = True
         # never the zero point itself: it is ground truth, which the calibration must not see
         response.message = f'zeroed: zero_epoch {self.model.zero_epoch}'

@@ -8,23 +8,19 @@ from typing import Callable, Sequence
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from fivebar_driver.params import DOUBLE, DOUBLE_ARRAY, ParamSpec, usage
+from fivebar_interfaces_py import qos
+from fivebar_interfaces_py.parameters import START_VALUE_ERRORS, start_value_error
 
 _TYPES = {DOUBLE_ARRAY: Parameter.Type.DOUBLE_ARRAY}
 
-# rclpy gives every publisher and subscription two QoS-event waitables by default, and its
-# executor rebuilds the wait set from all of them on every wake-up: at 1 kHz that costs more
-# than the control loop itself. The nodes' endpoints go without them; a peer with default
-# callbacks still reports an incompatible QoS.
-NO_EVENTS_PUB = PublisherEventCallbacks(use_default_callbacks=False)
-NO_EVENTS_SUB = SubscriptionEventCallbacks(use_default_callbacks=False)
+# the nodes' endpoints go without QoS-event waitables (see fivebar_interfaces_py.qos)
+NO_EVENTS_PUB, NO_EVENTS_SUB = qos.NO_EVENTS_PUB, qos.NO_EVENTS_SUB
 
 
 class StartupError(RuntimeError):
@@ -40,8 +36,8 @@ def declare(node: Node, specs: Sequence[ParamSpec]) -> None:
     for s in specs:
         try:
             _declare_one(node, s)
-        except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-            raise StartupError(f'bad start value: {exc}') from None
+        except START_VALUE_ERRORS as exc:
+            raise StartupError(start_value_error(s.name, exc)) from None
 
 
 def _declare_one(node: Node, s: ParamSpec) -> None:

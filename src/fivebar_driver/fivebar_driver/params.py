@@ -14,7 +14,9 @@ The calibration file (``calibration_file``) is a parameters YAML in ``--params-f
         link_lengths_extended: []            # m (e, l11, l12, l21, l22), optional
 
 ``load_calibration_file`` checks all of it before anything is adopted: the file is loaded whole
-or not at all.
+or not at all. A file that carries the ``names.CALIBRATION_FILE_COMPLETE`` line (every file the
+calibration writes) must also end with ``names.CALIBRATION_FILE_END``: one cut short is refused
+even where what is left still parses (``home_position`` without ``link_lengths``).
 """
 
 from __future__ import annotations
@@ -152,7 +154,10 @@ def as_vector(name: str, value: Any, n: int | Sequence[int]) -> tuple[np.ndarray
     """``value`` as a float array of a length in ``n``, or a reason (type, length, finite)."""
     lengths = (n,) if isinstance(n, int) else tuple(n)
     want = ' or '.join(f'double[{k}]' for k in lengths)
-    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+    # an ordered sequence: a mapping or a set has a length too, but no order (a YAML
+    # ``{0.7: a, 2.44: b}`` is no home position)
+    if isinstance(value, (str, bytes, Mapping, set, frozenset)) or \
+            not hasattr(value, '__len__'):
         return None, f'{name} must be {want}, got {type(value).__name__}'
     items = list(value)
     if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number))
@@ -160,7 +165,10 @@ def as_vector(name: str, value: Any, n: int | Sequence[int]) -> tuple[np.ndarray
         return None, f'{name} must be {want} (numbers)'
     if len(items) not in lengths:
         return None, f'{name} must be {want}, got {len(items)} values'
-    v = np.array(items, dtype=float)
+    try:
+        v = np.array(items, dtype=float)
+    except OverflowError:   # an integer beyond any double (a YAML file can hold one)
+        return None, f'{name} must be finite, got a number too large for a double'
     if not np.all(np.isfinite(v)):
         return None, f'{name} must be finite, got {", ".join(repr(float(x)) for x in v)}'
     return v, None
@@ -342,6 +350,10 @@ def load_calibration_file(path: str, sections: Sequence[str], bounds: GeometryBo
         text = Path(path).expanduser().read_text()
     except OSError as exc:
         raise CalibrationFileError(f'cannot read {path}: {exc.strerror or exc}') from None
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    if names.CALIBRATION_FILE_COMPLETE in lines and lines[-1] != names.CALIBRATION_FILE_END:
+        raise CalibrationFileError(f'{path} is truncated: it was written complete only with the '
+                                   f'last line {names.CALIBRATION_FILE_END!r}, which is missing')
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -349,6 +361,9 @@ def load_calibration_file(path: str, sections: Sequence[str], bounds: GeometryBo
         where = f' at line {mark.line + 1}' if mark is not None else ''
         problem = getattr(exc, 'problem', None) or 'invalid YAML'
         raise CalibrationFileError(f'{path} is not valid YAML{where}: {problem}') from None
+    except ValueError as exc:   # PyYAML lets int() errors through (an integer of 5000 digits)
+        raise CalibrationFileError(f'{path} is not valid YAML: {exc}'.splitlines()[0]) \
+            from None
     try:
         return parse_calibration(data, sections, bounds, current)
     except CalibrationFileError as exc:

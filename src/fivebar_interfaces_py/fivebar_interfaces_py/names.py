@@ -46,6 +46,11 @@ P_HOME_POSITION = 'home_position'        # double[2], rad
 P_LINK_LENGTHS = 'link_lengths'          # double[3]: e, l1, l2; m
 P_LINK_LENGTHS_EXTENDED = 'link_lengths_extended'  # double[5]: e, l11, l12, l21, l22; m ([] = off)
 P_CALIBRATION_FILE = 'calibration_file'  # string, parameters YAML loaded at start
+# A calibration file written by fivebar says, near its top, that it is complete only when its
+# last line is CALIBRATION_FILE_END: a file cut short anywhere (a copy interrupted, a full disk)
+# is refused whole, even where what is left still parses (home_position without link_lengths).
+CALIBRATION_FILE_END = '# end of calibration'
+CALIBRATION_FILE_COMPLETE = f'# complete only when the last line is: {CALIBRATION_FILE_END}'
 P_NOMINAL_HOME = 'nominal_home_position'  # double[2], rad (read only)
 P_NOMINAL_LENGTHS = 'nominal_link_lengths'  # double[3], m (read only)
 P_HOME_BOUND = 'home_position_bound'     # double, rad: max |home - nominal home| accepted

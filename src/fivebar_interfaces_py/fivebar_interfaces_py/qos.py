@@ -5,6 +5,7 @@
 * latched things (a calibration result, driver status): reliable, transient local, depth 1.
 """
 
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import (
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data,
 )
@@ -19,6 +20,14 @@ LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+# rclpy gives every publisher and subscription QoS-event waitables by default, and its executor
+# rebuilds the wait set from all of them on every wake-up: at 1 kHz that costs more than the
+# control loop itself. An endpoint created or destroyed while another thread spins must go
+# without them too: destroying one whose event handler the executor is adding to its wait set
+# kills the executor thread (rclpy InvalidHandle "destruction was requested"). A peer with
+# default callbacks still reports an incompatible QoS.
+NO_EVENTS_PUB = PublisherEventCallbacks(use_default_callbacks=False)
+NO_EVENTS_SUB = SubscriptionEventCallbacks(use_default_callbacks=False)
 # A subscriber that needs only the newest state (e.g. waiting for arrival): keep last 1, so a
 # busy executor never works through a backlog of stale joint states.
 LATEST_STATE = QoSProfile(
