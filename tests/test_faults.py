@@ -75,14 +75,22 @@ def run_of(cli: Client) -> str:
     return m.group(1)
 
 
-def assert_failed(cal: Calibration, cli: Client, run: str, reason: str, procs, *,
-                  before: dict | None = NOMINAL, rows: int | None = None,
+def assert_failed(cal: Calibration, cli: Client, run: str, reason: str | tuple[str, ...],
+                  procs, *, before: dict | None = NOMINAL, rows: int | None = None,
                   state: str = 'failed', code: int = 1) -> dict:
-    """The whole outcome of a run that a fault ended; returns the result."""
+    """The whole outcome of a run that a fault ended; returns the result.
+
+    ``reason``: the text the failure must give, or alternatives when the fault may be seen
+    first through either of two signals (a killed driver: its joint_states stop, and so does
+    the ground truth the interferometer reads); the one given must then be everywhere.
+    """
     got_code, _, err = cli.wait()
     result = cal.result(run)
     assert result['state'] == state and not result['success'], result['message']
-    assert reason in result['message'], result['message']
+    reasons = (reason,) if isinstance(reason, str) else reason
+    given = [r for r in reasons if r in result['message']]
+    assert given, result['message']
+    reason = given[0]
     assert not result['adopted']
     assert got_code == code and reason in err, (got_code, err)
     cal_log = procs[-1]
@@ -173,7 +181,8 @@ def test_3_driver_killed_mid_sweep_fails_and_a_restarted_driver_loads_the_last_g
     run = run_of(cli)
     cal.wait_point(3)
     procs.driver.kill()
-    assert_failed(cal, cli, run, f'no joint_states from {cal.driver}',
+    assert_failed(cal, cli, run, (f'no joint_states from {cal.driver}',
+                                  'its ground truth is old (is the driver running?)'),
                   [procs.interferometer, procs.calibration], before=None, rows=3)
     assert (out / 'calibration.yaml').read_text() == good_file   # never a failed run's values
     n = len(cal.status)
