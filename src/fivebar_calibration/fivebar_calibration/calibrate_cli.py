@@ -28,6 +28,8 @@ import threading
 import time
 from typing import Sequence
 
+from .cli_args import split_args
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NOT_FOUND, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 FINAL_STATES = ('done', 'failed', 'cancelled')
 #: --client: seconds without ~/progress from a running node (it sends one at least every
@@ -61,15 +63,6 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     p.add_argument('--verbose', action='store_true', help="--once: show the node's log")
     return p
-
-
-def split_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
-    """(own arguments, ROS arguments starting at --ros-args)."""
-    argv = list(argv)
-    if '--ros-args' in argv:
-        i = argv.index('--ros-args')
-        return argv[:i], argv[i:]
-    return argv, []
 
 
 def progress_line(state: str, point: int, total: int, eta: float, width: int = 30) -> str:

@@ -25,6 +25,7 @@ from fivebar_interfaces_py import kinematics as kin
 
 from .identification import facade
 from .identification import validation
+from .cli_args import split_args
 from .sweep_csv import SweepFileError, read_sweep
 
 PROG = 'identify'
@@ -201,10 +202,8 @@ def human(rep: facade.IdentificationReport, path: str, kf=None) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args_list = sys.argv[1:] if argv is None else list(argv)
-    # ROS passes --ros-args ... when started by ros2 run; they are not ours
-    if '--ros-args' in args_list:
-        args_list = args_list[:args_list.index('--ros-args')]
+    # ROS arguments (ros2 run passes --ros-args ...) are not ours
+    args_list, _ = split_args(sys.argv[1:] if argv is None else argv)
     try:
         args = _parser().parse_args(args_list)
         if args.kfold is not None and args.kfold < 2:

@@ -19,6 +19,7 @@ import sys
 from typing import Sequence
 
 from . import study
+from .cli_args import split_args
 
 PROG = 'study'
 
@@ -89,9 +90,8 @@ def table(res: study.StudyResult) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args_list = sys.argv[1:] if argv is None else list(argv)
-    if '--ros-args' in args_list:
-        args_list = args_list[:args_list.index('--ros-args')]
+    # ROS arguments (ros2 run passes --ros-args ...) are not ours
+    args_list, _ = split_args(sys.argv[1:] if argv is None else argv)
     try:
         args = _parser().parse_args(args_list)
         if args.trials < 1:
