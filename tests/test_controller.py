@@ -1,19 +1,22 @@
-"""The driver's controller over the simulated backend (pure, no rclpy): states, checks, moves."""
+"""The driver's controller over a motor backend (pure, no rclpy): states, checks, moves, seam."""
 
 import numpy as np
 import pytest
 
-from fivebar_driver.backend import BackendConfig, SimulatedMotorBackend
+from fivebar_driver import hardware, params
+from fivebar_driver.backend import BackendConfig, MotorBackend, MotorState
 from fivebar_driver.controller import HOMING, IDLE, MOVING, UNHOMED, Controller, Limits
 from fivebar_driver.profiles import load_profile
+from fivebar_driver.sim_motors import SimulatedMotorBackend
 from fivebar_interfaces_py import kinematics as k
 
 SPACING = 2 * np.pi / 64
 
 
 def make(profile: str = 'paper_simulation', sigma: float = 0.001, **limits) -> Controller:
-    backend = SimulatedMotorBackend(load_profile(profile))
-    backend.configure(BackendConfig(switch_sigma=sigma, seed=5))
+    backend = SimulatedMotorBackend(load_profile(profile), switch_sigma=sigma, seed=5)
+    assert isinstance(backend, MotorBackend)
+    backend.configure(BackendConfig())
     backend.activate()
     return Controller(backend, k.NOMINAL, Limits(**limits), SPACING)
 
@@ -165,3 +168,121 @@ def test_rehoming_returns_to_the_same_index():
         (kind, result), = run(c, 0.05)
         assert result.success
         assert np.allclose(c.backend.true_angles(), np.radians([40.0, 140.0]), atol=1e-12)
+
+
+# -- the seam: halt, the applied plan, the simulation side, another backend, the factory ------
+
+def test_halt_stops_a_move_where_it_is_and_aborts_homing():
+    c = homed()
+    assert c.move_joints(np.array([1.2, 2.0])) is None
+    c.update(0.05)
+    counts = c.reading.counts.copy()
+    assert c.halt() == 'move stopped' and c.state == IDLE
+    before = c.backend.true_angles().copy()
+    run(c)
+    assert np.array_equal(c.reading.counts, counts)
+    assert np.array_equal(c.backend.true_angles(), before)
+    assert c.halt() == 'at rest'
+    c.start_homing()
+    c.update(0.01)
+    assert c.halt() == 'homing aborted' and c.state == UNHOMED
+
+
+def test_cycle_plan_is_the_plan_applied_in_this_cycle_only():
+    c = homed()
+    c.update(0.01)
+    assert c.cycle_plan is None
+    c.move_joints(np.array([0.9, 2.2]))
+    c.update(0.01)
+    assert c.cycle_plan is c.plan and c.cycle_plan.index == 0
+    events = run(c, 0.01)
+    assert events == [('move_done', None)] and c.cycle_plan is c.plan  # the last sample
+    c.update(0.01)
+    assert c.cycle_plan is None and c.plan is not None   # a stale plan is not the cycle's
+
+
+def test_simulation_side_gives_the_plants_true_end_point():
+    c = homed()
+    sim = c.backend.simulation
+    sent = []
+    sim.connect(lambda stamp, xy: sent.append((stamp, xy.copy())))
+    c.move_joints(np.array([0.9, 2.2]))
+    for i in range(5):
+        c.update(0.02)
+        sim.cycle(i, c.cycle_plan)
+        assert np.allclose(sent[-1][1], c.backend.ground_truth(), atol=1e-15)
+    run(c)
+    # homing after a move: the stale plan must not be what the truth is taken from
+    c.start_homing()
+    (kind, _), = run(c, 0.05)   # its last cycle is the one homing ended in
+    assert kind == 'homed'
+    sim.cycle('homed', c.cycle_plan)
+    assert np.allclose(sent[-1][1], c.backend.ground_truth(), atol=1e-15)
+    assert sent[-1][0] == 'homed'
+    xy = k.forward(np.radians([40.0, 140.0]), c.backend.profile.truth).values
+    assert np.allclose(sim.end_point(), xy, atol=1e-12)
+
+
+class FakeDrive:
+    """Another MotorBackend: a drive that homes at once and reports the setpoint's count."""
+
+    def __init__(self):
+        self.active, self.written, self.config = False, [], None
+        self.counts = np.zeros(2, dtype=np.int64)
+        self._homed_now = False
+
+    def configure(self, config: BackendConfig) -> None:
+        self.config = config
+
+    def activate(self) -> None:
+        self.active = True
+
+    def deactivate(self) -> None:
+        self.active = False
+
+    @property
+    def step(self) -> float:
+        return 2 * np.pi / self.config.counts_per_revolution
+
+    def write(self, command) -> None:
+        self.written.append(command)
+        if command.home:
+            self.counts[:] = 0
+            self._homed_now = True
+        elif command.position is not None:
+            self.counts = np.round(np.asarray(command.position) / self.step).astype(np.int64)
+
+    def read(self, period: float):
+        done, self._homed_now = self._homed_now, False
+        return MotorState(self.counts.copy(), np.zeros(2), homed=True, homing_done=done,
+                          switch_to_index=np.full(2, 0.05))
+
+
+def test_the_controller_runs_on_any_motor_backend():
+    drive = FakeDrive()
+    drive.configure(BackendConfig(counts_per_revolution=2 ** 16))
+    drive.activate()
+    assert isinstance(drive, MotorBackend)
+    c = Controller(drive, k.NOMINAL, Limits(), SPACING)
+    assert c.start_homing() is None
+    (kind, result), = run(c)
+    assert result.success and np.array_equal(c.believed(), k.NOMINAL.home)
+    assert c.move_joints(np.array([0.9, 2.2])) is None
+    run(c)
+    assert np.allclose(c.believed(), [0.9, 2.2], atol=c.step)
+
+
+def test_hardware_factory_builds_the_sim_backend_from_parameters():
+    values = {s.name: s.default for s in params.SIM_MOTOR_PARAMS}
+    hw = hardware.backend_kind(hardware.MOTOR_BACKENDS, 'sim').create(values.__getitem__)
+    assert isinstance(hw.motors, MotorBackend) and hw.simulation is hw.motors.simulation
+    assert hw.status == {'sim_profile': 'paper_simulation'}
+    with pytest.raises(hardware.BackendError, match=r"unknown backend 'canopen' \(known: sim\)"):
+        hardware.backend_kind(hardware.MOTOR_BACKENDS, 'canopen')
+    values['sim_profile'] = 'no_such_profile'
+    with pytest.raises(hardware.BackendError, match='unknown simulation profile'):
+        hardware.MOTOR_BACKENDS['sim'].create(values.__getitem__)
+    names_ = [s.name for s in hardware.all_params(hardware.MOTOR_BACKENDS,
+                                                  params.DRIVER_PARAMS)]
+    assert names_[0] == 'backend' and 'sim_profile' in names_
+    assert len(names_) == len(set(names_))

@@ -7,6 +7,8 @@ Each test has its own ROS domain; the test is a third process (RosHarness). Simu
 from __future__ import annotations
 
 import math
+import os
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -292,12 +294,12 @@ def test_parameter_writes_good_bad_atomic_and_while_moving(spawn, ros):
     assert get(*pair) == pair
 
 
-CALIBRATION = """\
+CALIBRATION = '''\
 /**:
   ros__parameters:
     home_position: [0.6981317, 2.4434610]
     link_lengths: [0.02497, 0.07003, 0.09997]
-"""
+'''
 
 
 def test_calibration_file_loaded_at_start_and_malformed_file_refused(spawn, ros, tmp_path):
@@ -475,8 +477,6 @@ def test_measured_position_carries_the_stamp_of_the_ground_truth_it_measured(spa
 def test_zero_uses_a_ground_truth_stamped_after_the_request(spawn, ros):
     """~/zero never zeroes on a ground truth that predates the request: with the driver frozen
     (SIGSTOP) it fails with the reason even though the last ground truth is a moment old."""
-    import os
-    import signal
     drv = spawn('fivebar_driver', 'driver', *driver_args())
     spawn('fivebar_driver', 'interferometer', *interferometer_args())
     rig = Rig(ros)
@@ -492,3 +492,31 @@ def test_zero_uses_a_ground_truth_stamped_after_the_request(spawn, ros):
     assert rig.diag()['zeroed'] == 'false'
     res = ros.call(Trigger, f'{rig.interferometer}/zero')   # the driver runs again
     assert res.success and res.message == 'zeroed: zero_epoch 1', res.message
+
+
+@pytest.mark.parametrize('driver_signal, interferometer_signal', [
+    (signal.SIGINT, signal.SIGTERM), (signal.SIGTERM, signal.SIGINT)])
+def test_sigint_and_sigterm_stop_both_nodes_cleanly_while_publishing_fast(
+        spawn, ros, driver_signal, interferometer_signal):
+    """Issue 13: a requested stop ends with exit code 0 and no traceback, also in the middle of
+    a 1 kHz loop; the driver stops the robot before the context goes."""
+    drv = spawn('fivebar_driver', 'driver', *driver_args('-p', 'publish_rate:=1000.0'))
+    ifm = spawn('fivebar_driver', 'interferometer', *interferometer_args('-p', 'rate:=1000.0'))
+    rig = Rig(ros)
+    rig.home()
+    r, = ros.set_parameters(rig.driver, {names.P_TIME_SCALE: 0.05})  # the move lasts ~7 s
+    assert r.successful, r.reason
+    rig._send(rig.pub_joint, joint_msg([1.2, 2.0]))
+    rig.wait_status(lambda v: v[names.DRIVER_KEY_STATE] == names.STATE_MOVING, 'moving')
+    n_joints, n_measured = len(rig.joints), len(rig.measured)
+    ros.wait(lambda: len(rig.joints) > n_joints + 300 and len(rig.measured) > n_measured + 100,
+             20, 'both nodes publishing fast')
+    os.killpg(drv.proc.pid, driver_signal)
+    os.killpg(ifm.proc.pid, interferometer_signal)
+    for proc, sig in ((drv, driver_signal), (ifm, interferometer_signal)):
+        code = proc.proc.wait(30)
+        log = proc.log()
+        assert code == 0, log
+        assert 'Traceback' not in log and 'RCLError' not in log, log
+        assert f'{sig.name}: ' in log, log
+    assert f'{driver_signal.name}: robot stopped (move stopped), motors deactivated' in drv.log()

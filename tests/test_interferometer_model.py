@@ -1,14 +1,19 @@
-"""The interferometer measurement model (pure): modes, rotation, noise, resolution, faults."""
+"""The interferometer measurement model and simulated sensor backend (pure): modes, rotation,
+noise, resolution, faults, freshness."""
 
 import numpy as np
 import pytest
 
+from fivebar_driver import params
 from fivebar_driver.interferometer_model import (
+    GROUND_TRUTH_TIMEOUT,
     InterferometerConfig,
     InterferometerModel,
+    SimulatedInterferometer,
     quantise,
 )
-from fivebar_interfaces_py import measurement
+from fivebar_driver.sensor import ERROR, OK, WARN, SensorBackend
+from fivebar_interfaces_py import measurement, names
 
 HOME = np.array([0.0, 0.1162067])
 PTS = HOME + np.array([[0.0, 0.0], [0.01, -0.02], [-0.025, 0.025]])
@@ -104,3 +109,65 @@ def test_bad_configurations_are_refused(cfg, text):
     assert text in cfg.validate()
     with pytest.raises(ValueError, match=text):
         InterferometerModel(cfg)
+
+
+# -- the simulated sensor backend ---------------------------------------------------------
+
+class Clock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def sim_sensor(**overrides) -> tuple[SimulatedInterferometer, Clock]:
+    clock = Clock()
+    values = {s.name: s.default for s in (*params.INTERFEROMETER_PARAMS,
+                                          *params.SIM_SENSOR_PARAMS)}
+    values.update({names.P_NOISE_SIGMA: [0.0, 0.0], names.P_RESOLUTION: 0.0, **overrides})
+    sensor = SimulatedInterferometer(frame_rotation=0.0, seed=1, clock=clock)
+    sensor.configure(values.__getitem__)
+    return sensor, clock
+
+
+def test_simulated_sensor_measures_the_ground_truth_with_its_stamp():
+    sensor, clock = sim_sensor()
+    assert isinstance(sensor, SensorBackend)
+    s = sensor.status()
+    assert (s.level, s.message) == (WARN, 'no ground truth on sim/ground_truth')
+    assert sensor.sample() is None and sensor.latest_stamp_ns is None
+    assert sensor.observe(PTS[0], 'stamp-0', 1000)          # ends the silence
+    assert not sensor.observe(PTS[1], 'stamp-1', 2000)
+    r = sensor.sample()
+    assert r.stamp == 'stamp-1' and np.allclose(r.xy, PTS[1] - PTS[0])  # power-on reference
+    assert sensor.latest_stamp_ns == 2000
+    s = sensor.status()
+    assert (s.level, s.message) == (WARN, 'not zeroed: counting from power-on')
+    assert s.values == {'mode': 'displacement', 'zeroed': 'false', 'beam': 'ok',
+                        'zero_epoch': 0, 'rotation': 0.0, 'noise_sigma': [0.0, 0.0],
+                        'resolution': 0.0}
+    sensor.zero()
+    s = sensor.status()
+    assert s.level == OK and s.message == 'measuring' and s.values['zero_epoch'] == 1
+    assert np.allclose(sensor.sample().xy, [0.0, 0.0])
+    clock.t += GROUND_TRUTH_TIMEOUT   # the driver went quiet
+    assert sensor.sample() is None and sensor.status().level == WARN
+
+
+def test_simulated_sensor_beam_faults_and_reconfiguration():
+    sensor, _ = sim_sensor(**{names.P_BEAM_INTERRUPTED: True})
+    sensor.observe(PTS[0], 's', 1)
+    s = sensor.status()
+    assert s.level == ERROR and s.message == 'beam interrupted: no samples until ~/zero'
+    assert s.values['beam'] == 'interrupted' and sensor.sample() is None
+    values = {s.name: s.default for s in (*params.INTERFEROMETER_PARAMS,
+                                          *params.SIM_SENSOR_PARAMS)}
+    values[names.P_MODE] = measurement.ABSOLUTE
+    sensor.configure(values.__getitem__)   # beam restored: the count stays lost
+    assert sensor.status().message.startswith('count lost after a beam interruption')
+    sensor.zero()
+    assert sensor.status().level == OK
+    assert np.allclose(sensor.sample().xy, PTS[0], atol=1e-4)   # absolute, with 1e-5 noise
+    sensor.interrupt()
+    assert sensor.status().level == ERROR

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from fivebar_driver import motor
-from fivebar_driver.backend import BackendConfig, MotorCommand, SimulatedMotorBackend
+from fivebar_driver.backend import BackendConfig, MotorCommand
 from fivebar_driver.profiles import DEFAULT_SWITCH_OFFSET, load_profile
+from fivebar_driver.sim_motors import SimulatedMotorBackend
 from fivebar_driver.trajectory import Trapezoid
 
 SPACING = 2 * np.pi / 64
@@ -84,8 +85,8 @@ def test_homing_result_does_not_depend_on_step_length():
 
 def test_backend_homes_to_the_profiles_true_home_index():
     profile = load_profile('paper_simulation')
-    backend = SimulatedMotorBackend(profile)
-    backend.configure(BackendConfig(switch_sigma=0.001, seed=3))
+    backend = SimulatedMotorBackend(profile, switch_sigma=0.001, seed=3)
+    backend.configure(BackendConfig())
     backend.activate()
     state = backend.read(0.0)
     assert not state.homed

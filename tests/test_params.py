@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from fivebar_driver import params
+from fivebar_interfaces_py import kinematics as k
 from fivebar_interfaces_py import names
 
 B = params.GeometryBounds()
@@ -59,6 +60,28 @@ def test_bad_writes_give_a_reason(changes, text):
     assert '\n' not in reason
 
 
+def test_every_element_out_of_bounds_is_named():
+    reason = write({names.P_HOME_POSITION: [1.0, 2.0]})
+    assert reason == ('home_position theta10 = 1 rad is 0.215 rad from nominal 0.785398 rad '
+                      'and theta20 = 2 rad is 0.356 rad from nominal 2.35619 rad, more than the '
+                      'bound 0.2 rad')
+    reason = write({names.P_LINK_LENGTHS: [0.03, 0.07, 0.11]})
+    assert 'link_lengths e = 0.03 m' in reason and ' and l2 = 0.11 m' in reason
+    assert 'l1 =' not in reason   # the one within bounds is not named
+    # one element out: the text of one
+    assert write({names.P_HOME_POSITION: [0.5, 2.4]}) == (
+        'home_position theta10 = 0.5 rad is 0.285 rad from nominal 0.785398 rad, more than '
+        'the bound 0.2 rad')
+
+
+def test_the_nominal_geometry_is_the_shared_model():
+    assert B.nominal_home == tuple(k.NOMINAL.home) and not hasattr(params, 'NOMINAL_HOME')
+    assert B.nominal_lengths == tuple(k.NOMINAL.link_lengths)
+    spec = {s.name: s for s in params.DRIVER_PARAMS}
+    assert spec[names.P_HOME_POSITION].default == list(k.NOMINAL.home)
+    assert spec[names.P_NOMINAL_LENGTHS].default == list(k.NOMINAL.link_lengths)
+
+
 def test_geometry_cannot_change_while_moving_or_homing():
     reason = write({names.P_HOME_POSITION: [0.70, 2.44]}, busy='moving')
     assert reason == 'cannot change home_position now: moving'
@@ -94,8 +117,10 @@ def test_usage_lists_every_parameter_with_its_unit():
         assert f'  {spec.name} (' in text
     assert 'rad' in text and ' m' in text and 'Hz' in text
     assert len({s.name for s in params.DRIVER_PARAMS}) == len(params.DRIVER_PARAMS)
-    for spec in (*params.DRIVER_PARAMS, *params.INTERFEROMETER_PARAMS):
+    for spec in (*params.DRIVER_PARAMS, *params.INTERFEROMETER_PARAMS,
+                 *params.SIM_MOTOR_PARAMS, *params.SIM_SENSOR_PARAMS):
         assert spec.description and (spec.range is None or spec.range[0] < spec.range[1])
+        assert spec.param_type in ('double', 'double[]', 'integer', 'bool', 'string')
 
 
 # -- calibration file -------------------------------------------------------------------------
@@ -106,12 +131,12 @@ def load(tmp_path, text, sections=SECTIONS):
     return params.load_calibration_file(str(path), sections, B, CURRENT)
 
 
-GOOD = """\
+GOOD = '''\
 fivebar_driver:
   ros__parameters:
     home_position: [0.6981317, 2.4434610]
     link_lengths: [0.02497, 0.07003, 0.09997]
-"""
+'''
 
 
 def test_calibration_file_in_params_file_format(tmp_path):

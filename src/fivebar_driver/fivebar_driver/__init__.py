@@ -1,5 +1,9 @@
-"""fivebar_driver: the simulated five-bar rig (motors, encoders, homing) and its interferometer.
+"""fivebar_driver: the five-bar rig's driver and position sensor, with their simulation.
 
-Pure cores (no rclpy): ``motor``, ``trajectory``, ``backend``, ``controller``, ``profiles``,
-``interferometer_model``, ``params``. Thin nodes: ``driver_node``, ``interferometer_node``.
+Pure cores (no rclpy): ``motor``, ``trajectory``, ``controller``, ``profiles``, ``params``, the
+interferometer ``interferometer_model``. Hardware seams: ``backend.MotorBackend`` (motors) and
+``sensor.SensorBackend`` (interferometer or tracker); the simulation implements both
+(``sim_motors``, ``interferometer_model.SimulatedInterferometer``) and ``hardware`` picks one by
+the ``backend`` parameter. Thin nodes: ``driver_node``, ``interferometer_node`` (shared main and
+stop in ``node_common``).
 """

@@ -21,12 +21,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fivebar_driver import motor
-from fivebar_driver.backend import MotorCommand, MotorState, SimulatedMotorBackend
+from fivebar_driver.backend import MotorBackend, MotorCommand, MotorState
 from fivebar_driver.trajectory import Deceleration, Trapezoid
-from fivebar_interfaces_py import kinematics
+from fivebar_interfaces_py import kinematics, names
 from fivebar_interfaces_py.names import JOINT_NAMES
 
-UNHOMED, HOMING, IDLE, MOVING = 'unhomed', 'homing', 'idle', 'moving'
+# the states as ~/status spells them
+UNHOMED, HOMING, IDLE, MOVING = (names.STATE_UNHOMED, names.STATE_HOMING, names.STATE_IDLE,
+                                 names.STATE_MOVING)
 #: Points checked along a joint-space path for reach and singularities.
 PATH_SAMPLES = 33
 
@@ -70,7 +72,7 @@ def _deg(x: float) -> str:
 class Controller:
     """Joint-space motion control of the five-bar through a backend."""
 
-    def __init__(self, backend: SimulatedMotorBackend, model: kinematics.FiveBarParams,
+    def __init__(self, backend: MotorBackend, model: kinematics.FiveBarParams,
                  limits: Limits, index_spacing: float):
         self.backend = backend
         self.model = model
@@ -82,6 +84,8 @@ class Controller:
         self._traj: Trapezoid | Deceleration | None = None
         self._t = 0.0
         self.plan: Plan | None = None
+        #: the plan whose next sample the last ``update`` applied, None if it applied none
+        self.cycle_plan: Plan | None = None
         self._plan_version = 0
         self._target_counts = np.zeros(2, dtype=np.int64)
         self._hold = np.zeros(2)
@@ -166,7 +170,9 @@ class Controller:
         if reason:
             return reason
         q, reason = self.joint_target_of_pose(xy)
-        return reason or self.move_joints(q)
+        if q is None:
+            return reason
+        return self.move_joints(q)
 
     def start_homing(self) -> str | None:
         if self.state == HOMING:
@@ -190,20 +196,38 @@ class Controller:
             return 'homing aborted: not homed'
         return 'already stopped' if self.state != MOVING else 'braking to a stop'
 
+    def halt(self) -> str:
+        """Stop at once, where the motors are (shutdown): hold the present count, no braking
+        ramp (the loop that would run it is ending); abort homing. Returns what was done."""
+        was = self.state
+        if was == HOMING:
+            self.backend.write(MotorCommand(abort_homing=True))
+            self.state = UNHOMED
+        elif was == MOVING:
+            self.backend.write(MotorCommand(position=self.reading.counts * self.step,
+                                            velocity=np.zeros(2)))
+            self._traj = None
+            self.plan = None
+            self.state = IDLE
+        return {HOMING: 'homing aborted', MOVING: 'move stopped'}.get(was, 'at rest')
+
     # -- cycle -----------------------------------------------------------------------------
     def _sample_plan(self, period: float) -> Plan:
         """Sample the rest of the trajectory at ``period``; the last sample is the exact end."""
-        n = max(1, int(np.ceil((self._traj.duration - self._t) / period - 1e-9)))
+        traj = self._traj
+        assert traj is not None   # only while moving
+        n = max(1, int(np.ceil((traj.duration - self._t) / period - 1e-9)))
         times = self._t + period * np.arange(1, n + 1)
-        pos, vel = self._traj.sample(times)
+        pos, vel = traj.sample(times)
         # on the commanded count exactly (a stop ends on the nearest count)
-        pos[-1] = np.round(self._traj.end / self.step) * self.step
+        pos[-1] = np.round(traj.end / self.step) * self.step
         vel[-1] = 0.0
         self._plan_version += 1
         return Plan(times, pos, vel, period, self._plan_version)
 
     def plan_believed(self) -> np.ndarray:
         """Believed joint angles (K, 2) of the plan's samples, as the encoder reads them."""
+        assert self.plan is not None   # called for a cycle that applied a plan
         return self.model.home + np.round(self.plan.position / self.step) * self.step
 
     def update(self, period: float) -> list:
@@ -211,7 +235,8 @@ class Controller:
 
         Events: ``('homed', HomingResult)``, ``('move_done', None)``.
         """
-        events = []
+        events: list[tuple[str, HomingResult | None]] = []
+        self.cycle_plan = None
         if self.state == MOVING and self._traj is not None:
             if self.plan is None or self.plan.period != period:
                 # a new move, a stop, or a changed time_scale / publish_rate
@@ -221,6 +246,7 @@ class Controller:
             self._t = float(plan.times[plan.index])
             self.backend.write(MotorCommand(position=plan.position[plan.index],
                                             velocity=plan.velocity[plan.index]))
+            self.cycle_plan = plan
         reading = self.backend.read(period)
         self.reading = reading
         if self.state == MOVING and self.plan is not None and \

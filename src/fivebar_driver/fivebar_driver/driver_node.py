@@ -1,14 +1,18 @@
-"""ROS 2 node ``fivebar_driver``: wires the controller and the simulated motors to topics.
+"""ROS 2 node ``fivebar_driver``: wires the controller and a motor backend to topics.
 
-Thin: the states, command checks and trajectories live in ``controller``, the motors in
-``backend``, the parameter checks in ``params``. See docs/CONTRACT.md for the interface.
+Thin: the states, command checks and trajectories live in ``controller``, the motors behind the
+``backend.MotorBackend`` seam (built by ``hardware`` from the ``backend`` parameter), the
+parameter checks in ``params``. A simulated backend also offers its simulation side, which
+publishes the plant's truth on ``sim/ground_truth``; a real one has none, and the node then has
+no such topic. See docs/CONTRACT.md for the interface.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from typing import Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -19,11 +23,12 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fivebar_driver import params
-from fivebar_driver.backend import BackendConfig, SimulatedMotorBackend
+from fivebar_driver import hardware, params
+from fivebar_driver.backend import BackendConfig
 from fivebar_driver.controller import (
     HOMING,
     IDLE,
@@ -33,37 +38,39 @@ from fivebar_driver.controller import (
     HomingResult,
     Limits,
 )
-from fivebar_driver.node_common import (
-    NO_EVENTS_PUB,
-    NO_EVENTS_SUB,
-    StartupError,
-    declare,
-    run,
-    value,
-)
-from fivebar_driver.profiles import ProfileError, load_profile
+from fivebar_driver.node_common import run, while_context_ok
 from fivebar_interfaces_py import conversions, kinematics, names, qos
+from fivebar_interfaces_py.parameters import (
+    StartupError,
+    declare_parameters,
+    parameter_value,
+)
 
-SUMMARY = ('fivebar_driver: simulated five-bar robot driver (incremental encoders, 64-index '
-           'homing, trapezoidal moves).\nTopics: joint_states, corrected_pose, sim/ground_truth, '
-           '~/status (pub); joint_command, target_pose (sub). Services: ~/home, ~/stop.')
+SUMMARY = ('fivebar_driver: five-bar robot driver (incremental encoders, 64-index homing, '
+           'trapezoidal moves) over a motor backend.\nTopics: joint_states, corrected_pose, '
+           '~/status (pub; sim/ground_truth with the sim backend); joint_command, target_pose '
+           '(sub). Services: ~/home, ~/stop.')
 LOOP_DIAGNOSTICS_PERIOD = 1.0  # s
 LIMIT_PARAMS = (names.P_MAX_VELOCITY, names.P_MAX_ACCELERATION, names.P_JOINT_LOWER,
                 names.P_JOINT_UPPER, names.P_SINGULARITY_MARGIN, names.P_INDEX_MARGIN,
                 names.P_REFUSE_INDEX_RISK)
+#: Every parameter any driver may declare, for -h.
+ALL_PARAMS = hardware.all_params(hardware.MOTOR_BACKENDS, params.DRIVER_PARAMS)
 
 
 def _bool(flag: bool) -> str:
-    return 'true' if flag else 'false'
+    return names.FLAG_TRUE if flag else names.FLAG_FALSE
 
 
 class DriverNode(Node):
     def __init__(self) -> None:
         super().__init__(names.DRIVER_NODE)
-        declare(self, params.DRIVER_PARAMS)
+        declare_parameters(self, (hardware.backend_param(hardware.MOTOR_BACKENDS),
+                                  *params.DRIVER_PARAMS))
         self.bounds = params.GeometryBounds(
-            tuple(value(self, names.P_NOMINAL_HOME)), tuple(value(self, names.P_NOMINAL_LENGTHS)),
-            value(self, names.P_HOME_BOUND), value(self, names.P_LENGTH_BOUND))
+            tuple(self._value(names.P_NOMINAL_HOME)),
+            tuple(self._value(names.P_NOMINAL_LENGTHS)),
+            self._value(names.P_HOME_BOUND), self._value(names.P_LENGTH_BOUND))
         nominal = {names.P_HOME_POSITION: self.bounds.nominal_home,
                    names.P_LINK_LENGTHS: self.bounds.nominal_lengths,
                    names.P_LINK_LENGTHS_EXTENDED: []}
@@ -73,78 +80,106 @@ class DriverNode(Node):
             self.get_logger().error(f'start values refused ({reason}); using nominal values')
             self._set_geometry(nominal)
         self.calibration_status = self._load_calibration_file(nominal)
-
-        try:
-            self.profile = load_profile(value(self, names.P_SIM_PROFILE))
-        except ProfileError as exc:
-            raise StartupError(str(exc)) from None
-        cpr = value(self, names.P_COUNTS_PER_REV)
-        n_index = value(self, names.P_INDEX_PER_REV)
-        if cpr < 1 or n_index < 1 or cpr % n_index:
-            raise StartupError('counts_per_revolution must be a positive multiple of '
-                               'index_pulses_per_revolution')
-        seed = value(self, names.P_SIM_SEED)
-        self.backend = SimulatedMotorBackend(self.profile)
-        self.backend.configure(BackendConfig(
-            counts_per_revolution=cpr, index_per_revolution=n_index,
-            switch_sigma=value(self, names.P_SWITCH_SIGMA),
-            homing_velocity=value(self, names.P_HOMING_VELOCITY),
-            seed=None if seed < 0 else seed))
-        self.backend.activate()
+        self.hardware = self._start_hardware()
+        self.backend = self.hardware.motors
         self.controller = Controller(self.backend, self._model(), self._limits(),
-                                     2.0 * math.pi / n_index)
+                                     2.0 * math.pi / self._value(names.P_INDEX_PER_REV))
 
         self.last_command = 'none'
         self.accepted = self.refused = 0
         self._home_waiters: list[Future] = []
-        self._cache_key = None
-        self._cache = (np.zeros(2), np.zeros(2))
-        self._plan_fk = None
-        self._plan_poses = self._plan_truth = np.zeros((0, 2))
+        self._pose_key: tuple | None = None
+        self._pose = np.zeros(2)
+        self._plan_fk: int | None = None
+        self._plan_poses = np.zeros((0, 2))
         zero = Time()
         self._msgs = (conversions.joint_state(zero, (0.0, 0.0)),
-                      conversions.pose_stamped(zero, (0.0, 0.0)),
-                      conversions.point_stamped(zero, (0.0, 0.0), names.BASE_FRAME))
-        self._last_status = None
-
+                      conversions.pose_stamped(zero, (0.0, 0.0)))
+        self._last_status: tuple | None = None
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-
-        pub = self._publisher
-        self.pub_joints = pub(JointState, names.JOINT_STATES, qos.STATE)
-        self.pub_pose = pub(PoseStamped, names.CORRECTED_POSE, qos.STATE)
-        self.pub_truth = pub(PointStamped, names.SIM_GROUND_TRUTH, qos.STATE)
-        self.pub_status = pub(DiagnosticStatus, names.DRIVER_STATUS, qos.LATCHED)
-        self.pub_diag = pub(DiagnosticArray, names.DIAGNOSTICS, qos.STATE)
-        self.create_subscription(JointState, names.JOINT_COMMAND, self._on_joint_command,
-                                 qos.COMMAND, event_callbacks=NO_EVENTS_SUB)
-        self.create_subscription(PoseStamped, names.TARGET_POSE, self._on_target_pose,
-                                 qos.COMMAND, event_callbacks=NO_EVENTS_SUB)
-        # the home answer waits for the control loop: it must not hold the loop's group
-        self.create_service(Trigger, names.HOME, self._on_home,
-                            callback_group=ReentrantCallbackGroup())
-        self.create_service(Trigger, names.STOP, self._on_stop)
-        self.timer = None
-        self._rate = value(self, names.P_PUBLISH_RATE)
-        self._time_scale = value(self, names.P_TIME_SCALE)
+        self._create_endpoints()
+        self.timer: Timer | None = None
+        self._rate = self._value(names.P_PUBLISH_RATE)
+        self._time_scale = self._value(names.P_TIME_SCALE)
         self._cycles = 0
         self._last_stamp = None
         self._diag_mark = (time.monotonic(), 0)
         self._start_timer()
-        self.create_timer(LOOP_DIAGNOSTICS_PERIOD, self._publish_loop_diagnostics)
+        self.diag_timer: Timer | None = self.create_timer(LOOP_DIAGNOSTICS_PERIOD,
+                                                          self._publish_loop_diagnostics)
         self._publish_status()
         self.get_logger().info(
-            f'ready: profile {self.profile.name}, publish_rate '
-            f'{value(self, names.P_PUBLISH_RATE):g} Hz, time_scale '
-            f'{value(self, names.P_TIME_SCALE):g}; calibration_file: {self.calibration_status}; '
+            f'ready: {self.hardware.label}, publish_rate {self._rate:g} Hz, time_scale '
+            f'{self._time_scale:g}; calibration_file: {self.calibration_status}; '
             'call ~/home before moving')
 
-    def _publisher(self, msg_type, topic: str, profile):
-        return self.create_publisher(msg_type, topic, profile, event_callbacks=NO_EVENTS_PUB)
+    def _value(self, name: str) -> Any:
+        return parameter_value(self, name)
+
+    def _start_hardware(self) -> hardware.MotorHardware:
+        """Build, configure and activate the motor backend the ``backend`` parameter names."""
+        cpr = self._value(names.P_COUNTS_PER_REV)
+        n_index = self._value(names.P_INDEX_PER_REV)
+        if cpr < 1 or n_index < 1 or cpr % n_index:
+            raise StartupError('counts_per_revolution must be a positive multiple of '
+                               'index_pulses_per_revolution')
+        try:
+            kind = hardware.backend_kind(hardware.MOTOR_BACKENDS, self._value(names.P_BACKEND))
+            declare_parameters(self, kind.params)
+            hw = kind.create(self._value)
+        except hardware.BackendError as exc:
+            raise StartupError(str(exc)) from None
+        hw.motors.configure(BackendConfig(counts_per_revolution=cpr, index_per_revolution=n_index,
+                                          homing_velocity=self._value(names.P_HOMING_VELOCITY)))
+        hw.motors.activate()
+        return hw
+
+    def _create_endpoints(self) -> None:
+        self.pub_joints = qos.publisher(self, JointState, names.JOINT_STATES, qos.STATE)
+        self.pub_pose = qos.publisher(self, PoseStamped, names.CORRECTED_POSE, qos.STATE)
+        self.pub_status = qos.publisher(self, DiagnosticStatus, names.DRIVER_STATUS,
+                                        qos.LATCHED)
+        self.pub_diag = qos.publisher(self, DiagnosticArray, names.DIAGNOSTICS, qos.STATE)
+        self.simulation = self.hardware.simulation
+        if self.simulation is not None:
+            # only a simulated plant knows where the end point truly is
+            pub_truth = qos.publisher(self, PointStamped, names.SIM_GROUND_TRUTH, qos.STATE)
+            truth = conversions.point_stamped(Time(), (0.0, 0.0), names.BASE_FRAME)
+
+            def publish_truth(stamp: Time, xy: np.ndarray) -> None:
+                truth.header.stamp = stamp
+                truth.point.x, truth.point.y = float(xy[0]), float(xy[1])
+                pub_truth.publish(truth)
+
+            self.simulation.connect(publish_truth)
+        qos.subscription(self, JointState, names.JOINT_COMMAND, self._on_joint_command,
+                         qos.COMMAND)
+        qos.subscription(self, PoseStamped, names.TARGET_POSE, self._on_target_pose,
+                         qos.COMMAND)
+        # the home answer waits for the control loop: it must not hold the loop's group
+        self.create_service(Trigger, names.HOME, self._on_home,
+                            callback_group=ReentrantCallbackGroup())
+        self.create_service(Trigger, names.STOP, self._on_stop)
+
+    def close(self, reason: str = 'shutdown') -> None:
+        """Stop the robot, then the loop (the node is destroyed next, the context after it).
+
+        Called with the executor no longer spinning: no tick can command the motors again.
+        """
+        done = self.controller.halt()
+        self.backend.deactivate()
+        for timer in (self.timer, self.diag_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self.timer = self.diag_timer = None
+        self._finish_home(HomingResult(False, f'homing aborted: driver stopping ({reason})'),
+                          log=False)
+        self.get_logger().info(f'{reason}: robot stopped ({done}), motors deactivated')
 
     # -- parameters ------------------------------------------------------------------------
     def _geometry_values(self) -> dict:
-        return {n: value(self, n) for n in params.GEOMETRY}
+        return {n: self._value(n) for n in params.GEOMETRY}
 
     def _set_geometry(self, values: dict) -> None:
         self.set_parameters_atomically([Parameter(n, Parameter.Type.DOUBLE_ARRAY, list(v))
@@ -157,17 +192,17 @@ class DriverNode(Node):
 
     def _limits(self) -> Limits:
         return Limits(
-            lower=np.array(value(self, names.P_JOINT_LOWER)),
-            upper=np.array(value(self, names.P_JOINT_UPPER)),
-            max_velocity=value(self, names.P_MAX_VELOCITY),
-            max_acceleration=value(self, names.P_MAX_ACCELERATION),
-            singularity_margin=value(self, names.P_SINGULARITY_MARGIN),
-            index_margin=value(self, names.P_INDEX_MARGIN),
-            refuse_index_risk=value(self, names.P_REFUSE_INDEX_RISK))
+            lower=np.array(self._value(names.P_JOINT_LOWER)),
+            upper=np.array(self._value(names.P_JOINT_UPPER)),
+            max_velocity=self._value(names.P_MAX_VELOCITY),
+            max_acceleration=self._value(names.P_MAX_ACCELERATION),
+            singularity_margin=self._value(names.P_SINGULARITY_MARGIN),
+            index_margin=self._value(names.P_INDEX_MARGIN),
+            refuse_index_risk=self._value(names.P_REFUSE_INDEX_RISK))
 
     def _load_calibration_file(self, nominal: dict) -> str:
         """Adopt the calibration file whole, or keep the start values and say why."""
-        path = value(self, names.P_CALIBRATION_FILE)
+        path = self._value(names.P_CALIBRATION_FILE)
         if not path:
             return 'none'
         try:
@@ -188,7 +223,7 @@ class DriverNode(Node):
         changes = {p.name: p.value for p in parameters}
         state = self.controller.state
         busy = self.controller.busy_reason() if state in (HOMING, MOVING) else None
-        current = {n: value(self, n) for n in (*params.GEOMETRY, names.P_JOINT_LOWER,
+        current = {n: self._value(n) for n in (*params.GEOMETRY, names.P_JOINT_LOWER,
                                                names.P_JOINT_UPPER)}
         reason = params.check_driver_write(changes, current, self.bounds, busy,
                                            self.controller.reading.counts * self.controller.step)
@@ -204,9 +239,9 @@ class DriverNode(Node):
                 'adopted ' + ', '.join(f'{n} = {g[n]}' for n in params.GEOMETRY if n in changed))
         if changed & set(LIMIT_PARAMS):
             self.controller.limits = self._limits()
-        self._time_scale = value(self, names.P_TIME_SCALE)
+        self._time_scale = self._value(names.P_TIME_SCALE)
         if names.P_PUBLISH_RATE in changed:
-            self._rate = value(self, names.P_PUBLISH_RATE)
+            self._rate = self._value(names.P_PUBLISH_RATE)
             self._start_timer()
         self._publish_status()
 
@@ -216,38 +251,37 @@ class DriverNode(Node):
             self.destroy_timer(self.timer)
         self.timer = self.create_timer(1.0 / self._rate, self._tick)
 
+    @while_context_ok
     def _tick(self) -> None:
         # fixed simulated step: a late tick slows the simulation instead of jumping it
         events = self.controller.update(self._time_scale / self._rate)
         stamp = self.get_clock().now().to_msg()
         c = self.controller
         q = c.believed()
-        plan = c.plan
-        if plan is not None and (c.state == MOVING or events):
+        plan = c.cycle_plan
+        if plan is not None:
             if plan.version != self._plan_fk:
                 # the kinematics of the whole move in one vectorised call
                 self._plan_poses = kinematics.forward(c.plan_believed(), c.model).values
-                self._plan_truth = self.backend.ground_truth(plan.position)
                 self._plan_fk = plan.version
-            pose, truth = self._plan_poses[plan.index], self._plan_truth[plan.index]
+            pose = self._plan_poses[plan.index]
         else:
-            key = (q.tobytes(), self.backend.true_angles().tobytes(), c.model)
-            if key != self._cache_key:
-                # idle: kinematics only when something changed
-                self._cache = (kinematics.forward(q, c.model).values,
-                               self.backend.ground_truth())
-                self._cache_key = key
-            pose, truth = self._cache
-        # messages are reused: building three new ones per cycle costs more than filling them
-        js, ps, gt = self._msgs
-        js.header.stamp = ps.header.stamp = gt.header.stamp = stamp
+            key = (q.tobytes(), c.model)
+            if key != self._pose_key:
+                # at rest: kinematics only when something changed
+                self._pose = kinematics.forward(q, c.model).values
+                self._pose_key = key
+            pose = self._pose
+        # messages are reused: building new ones per cycle costs more than filling them
+        js, ps = self._msgs
+        js.header.stamp = ps.header.stamp = stamp
         js.position = q.tolist()
         js.velocity = c.velocity.tolist()
         ps.pose.position.x, ps.pose.position.y = float(pose[0]), float(pose[1])
-        gt.point.x, gt.point.y = float(truth[0]), float(truth[1])
         self.pub_joints.publish(js)
         self.pub_pose.publish(ps)
-        self.pub_truth.publish(gt)
+        if self.simulation is not None:
+            self.simulation.cycle(stamp, plan)
         self._cycles += 1
         self._last_stamp = stamp
         for kind, result in events:
@@ -299,13 +333,13 @@ class DriverNode(Node):
         response.success, response.message = result.success, result.message
         return response
 
-    def _finish_home(self, result: HomingResult) -> None:
+    def _finish_home(self, result: HomingResult, log: bool = True) -> None:
         # one call site per severity: rclpy refuses to change a call site's severity
-        if result.success:
+        if result.success and log:
             self.get_logger().info(result.message)
-        else:
+        elif log:
             self.get_logger().error(result.message)
-        if result.success and self.controller.index_risk:
+        if result.success and log and self.controller.index_risk:
             self.get_logger().warning('homed with an index-slip risk (refuse_index_risk false)')
         waiters, self._home_waiters = self._home_waiters, []
         for w in waiters:
@@ -336,11 +370,11 @@ class DriverNode(Node):
         stamp = self._last_stamp
         level = DiagnosticStatus.OK if rate >= 0.95 * self._rate else DiagnosticStatus.WARN
         values = {
-            'publish_rate': self._rate,
-            'loop_rate': round(rate, 1),
-            'cycles': self._cycles,
-            'last_stamp': f'{stamp.sec}.{stamp.nanosec:09d}' if stamp else '',
-            'state': self.controller.state,
+            names.LOOP_KEY_PUBLISH_RATE: self._rate,
+            names.LOOP_KEY_RATE: round(rate, 1),
+            names.LOOP_KEY_CYCLES: self._cycles,
+            names.LOOP_KEY_LAST_STAMP: f'{stamp.sec}.{stamp.nanosec:09d}' if stamp else '',
+            names.LOOP_KEY_STATE: self.controller.state,
         }
         msg = DiagnosticArray()
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -353,18 +387,20 @@ class DriverNode(Node):
         c = self.controller
         g = self._geometry_values()
         values = {
-            'state': c.state,
-            'homed': _bool(c.state in (IDLE, MOVING)),
-            'last_command': self.last_command,
-            'commands_accepted': self.accepted,
-            'commands_refused': self.refused,
-            'switch_to_index': [float(x) for x in c.switch_to_index],
-            'index_risk': _bool(c.index_risk),
-            'home_position': [float(x) for x in g[names.P_HOME_POSITION]],
-            'link_lengths': [float(x) for x in g[names.P_LINK_LENGTHS]],
-            'link_lengths_extended': [float(x) for x in g[names.P_LINK_LENGTHS_EXTENDED]],
-            'calibration_file_status': self.calibration_status,
-            'sim_profile': self.profile.name,
+            names.DRIVER_KEY_STATE: c.state,
+            names.DRIVER_KEY_HOMED: _bool(c.state in (IDLE, MOVING)),
+            names.DRIVER_KEY_LAST_COMMAND: self.last_command,
+            names.DRIVER_KEY_ACCEPTED: self.accepted,
+            names.DRIVER_KEY_REFUSED: self.refused,
+            names.DRIVER_KEY_SWITCH_TO_INDEX: [float(x) for x in c.switch_to_index],
+            names.DRIVER_KEY_INDEX_RISK: _bool(c.index_risk),
+            names.DRIVER_KEY_HOME_POSITION: [float(x) for x in g[names.P_HOME_POSITION]],
+            names.DRIVER_KEY_LINK_LENGTHS: [float(x) for x in g[names.P_LINK_LENGTHS]],
+            names.DRIVER_KEY_LINK_LENGTHS_EXTENDED:
+                [float(x) for x in g[names.P_LINK_LENGTHS_EXTENDED]],
+            names.DRIVER_KEY_CALIBRATION_FILE: self.calibration_status,
+            names.DRIVER_KEY_BACKEND: self._value(names.P_BACKEND),
+            **self.hardware.status,
         }
         level, message = DiagnosticStatus.OK, c.state
         if c.state == UNHOMED:
@@ -382,7 +418,7 @@ class DriverNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    return run(args, 'driver', SUMMARY, params.DRIVER_PARAMS, DriverNode)
+    return run(args, 'driver', SUMMARY, ALL_PARAMS, DriverNode)
 
 
 if __name__ == '__main__':

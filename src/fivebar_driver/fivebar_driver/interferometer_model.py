@@ -9,15 +9,26 @@ interferometer keeps: where it was zeroed, a zero epoch, and whether it lost its
   mirrors (its power-on reference); ``zeroed`` is false until then.
 * A beam interruption loses the count: no valid reading until the next ``zero``, even after the
   beam is restored (an interferometer cannot know how far the mirror moved in the dark).
+
+``SimulatedInterferometer`` is the simulation as a ``sensor.SensorBackend``: the model fed with
+the plant's ground truth, which the node subscribes to (``sim/ground_truth``) only for a backend
+that takes it (``observe``), with the beam faults a simulation can inject.
 """
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from fivebar_interfaces_py import measurement
+from fivebar_driver.sensor import ERROR, OK, WARN, ParameterReader, Reading, SensorStatus
+from fivebar_interfaces_py import measurement, names
+
+#: Ground truth older than this (wall s) is not measured: the driver is gone.
+GROUND_TRUTH_TIMEOUT = 2.0
 
 
 @dataclass(frozen=True)
@@ -107,3 +118,93 @@ class InterferometerModel:
         m = self.ideal(points)
         noise = self._rng.standard_normal(m.shape) * np.asarray(self.config.noise_sigma)
         return quantise(m + noise, self.config.resolution)
+
+
+def _flag(value: bool) -> str:
+    return names.FLAG_TRUE if value else names.FLAG_FALSE
+
+
+class SimulatedInterferometer:
+    """The simulated two-beam interferometer as a sensor backend, measuring the ground truth.
+
+    ``frame_rotation`` (rad): the rig's (the sim profile's), added to ``beam_misalignment``.
+    ``clock``: wall seconds, for the freshness of the ground truth.
+    """
+
+    source = f'ground truth on {names.SIM_GROUND_TRUTH}'
+
+    def __init__(self, frame_rotation: float = 0.0, seed: int | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        self.frame_rotation = float(frame_rotation)
+        self.model = InterferometerModel(InterferometerConfig(rotation=self.frame_rotation),
+                                         seed)
+        self.truth: np.ndarray | None = None
+        self.truth_stamp: Any = None
+        self._truth_ns: int | None = None
+        self._seen = -np.inf
+        self._clock = clock
+
+    # -- the simulation's input and faults ------------------------------------------------------
+    def observe(self, xy: np.ndarray, stamp: Any, stamp_ns: int) -> bool:
+        """A ground truth (base frame, m) true at ``stamp``; True when it ends a silence."""
+        was_fresh = self.fresh
+        self.truth, self.truth_stamp, self._truth_ns = xy, stamp, int(stamp_ns)
+        self._seen = self._clock()
+        self.model.observe(xy)
+        return not was_fresh
+
+    def interrupt(self) -> None:
+        """Fault injection: the beam was interrupted, the count is lost until ``zero``."""
+        self.model.interrupt()
+
+    @property
+    def fresh(self) -> bool:
+        return self.truth is not None and self._clock() - self._seen < GROUND_TRUTH_TIMEOUT
+
+    # -- SensorBackend ---------------------------------------------------------------------
+    def check(self, changes: Mapping[str, Any]) -> str | None:
+        return None   # mode and noise_sigma: params.check_interferometer_write, in the node
+
+    def configure(self, read: ParameterReader) -> None:
+        self.model.reconfigure(InterferometerConfig(
+            mode=read(names.P_MODE), noise_sigma=tuple(read(names.P_NOISE_SIGMA)),
+            resolution=read(names.P_RESOLUTION),
+            rotation=self.frame_rotation + read(names.P_MISALIGNMENT)))
+        self.model.set_blocked(read(names.P_BEAM_INTERRUPTED))
+
+    @property
+    def latest_stamp_ns(self) -> int | None:
+        return self._truth_ns
+
+    def sample(self) -> Reading | None:
+        truth = self.truth
+        if truth is None or not self.fresh:
+            return None
+        xy = self.model.read(truth)
+        # stamped when the measured position was true, not when it is sent
+        return None if xy is None else Reading(xy, self.truth_stamp)
+
+    def zero(self) -> None:
+        if self.truth is not None:
+            self.model.zero(self.truth)
+
+    def status(self) -> SensorStatus:
+        m = self.model
+        values = {
+            names.DIAG_MODE: m.config.mode,
+            names.DIAG_ZEROED: _flag(m.zeroed),
+            names.DIAG_BEAM: names.BEAM_OK if m.valid else names.BEAM_INTERRUPTED,
+            names.DIAG_ZERO_EPOCH: m.zero_epoch,
+            names.DIAG_ROTATION: float(m.config.rotation),
+            names.DIAG_NOISE_SIGMA: [float(x) for x in m.config.noise_sigma],
+            names.DIAG_RESOLUTION: float(m.config.resolution),
+        }
+        if not m.valid:
+            why = 'beam interrupted' if m.beam_blocked else \
+                'count lost after a beam interruption'
+            return SensorStatus(ERROR, f'{why}: no samples until ~/zero', values)
+        if not self.fresh:
+            return SensorStatus(WARN, f'no {self.source}', values)
+        if m.config.mode == measurement.DISPLACEMENT and not m.zeroed:
+            return SensorStatus(WARN, 'not zeroed: counting from power-on', values)
+        return SensorStatus(OK, 'measuring', values)

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 TWO_PI = 2.0 * np.pi
 
@@ -52,20 +53,20 @@ class EncoderSpec:
         """Angle between index pulses, rad (5.625 deg for 64 per revolution)."""
         return TWO_PI / self.index_per_revolution
 
-    def counts(self, offset: np.ndarray) -> np.ndarray:
+    def counts(self, offset: npt.ArrayLike) -> np.ndarray:
         """Counter value (int64) for an angle ``offset`` (rad) from the counter's zero."""
         return np.round(np.asarray(offset, dtype=float) / self.step).astype(np.int64)
 
-    def angle(self, counts: np.ndarray) -> np.ndarray:
+    def angle(self, counts: npt.ArrayLike) -> np.ndarray:
         """Angle (rad) from the counter's zero of a counter value."""
         return np.asarray(counts, dtype=float) * self.step
 
-    def next_index(self, phi: np.ndarray) -> np.ndarray:
+    def next_index(self, phi: npt.ArrayLike) -> np.ndarray:
         """Physical angle of the first index pulse strictly after ``phi`` (positive direction)."""
         k = np.floor((np.asarray(phi, dtype=float) - self.index_phase) / self.index_spacing) + 1
         return self.index_phase + k * self.index_spacing
 
-    def index_clearance(self, phi: np.ndarray) -> np.ndarray:
+    def index_clearance(self, phi: npt.ArrayLike) -> np.ndarray:
         """Distance (rad, >= 0) from ``phi`` to the nearest index pulse on either side."""
         r = np.mod(np.asarray(phi, dtype=float) - self.index_phase, self.index_spacing)
         return np.minimum(r, self.index_spacing - r)
@@ -84,7 +85,7 @@ class HomeSwitch:
     angle: float
     sigma: float = 0.0
 
-    def active(self, phi: np.ndarray) -> np.ndarray:
+    def active(self, phi: npt.ArrayLike) -> np.ndarray:
         return np.asarray(phi, dtype=float) >= self.angle
 
     def trigger_angles(self, rng: np.random.Generator, size: int | tuple = ()) -> np.ndarray:
@@ -92,12 +93,13 @@ class HomeSwitch:
         return self.angle + self.sigma * rng.standard_normal(size)
 
 
-def homing_index(trigger: np.ndarray, spec: EncoderSpec) -> np.ndarray:
+def homing_index(trigger: npt.ArrayLike, spec: EncoderSpec) -> np.ndarray:
     """Index pulse (physical angle, rad) that homing zeroes on after a trigger at ``trigger``."""
     return spec.next_index(trigger)
 
 
-def index_risk(switch_to_index: np.ndarray, index_spacing: float, margin: float) -> np.ndarray:
+def index_risk(switch_to_index: npt.ArrayLike, index_spacing: float,
+               margin: float) -> np.ndarray:
     """True where a measured switch-to-index distance lies within ``margin`` of an index.
 
     A distance near 0 means the index came right after the trigger: noise a little larger would

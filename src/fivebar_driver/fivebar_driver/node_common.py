@@ -1,91 +1,172 @@
-"""Helpers shared by the driver and interferometer nodes: parameter declaration, -h, main()."""
+"""What the driver and interferometer nodes share: main() with a clean stop, callback guards.
+
+Stopping (issue 13). rclpy's own signal handlers shut the context down at once, from a thread of
+theirs, while a timer callback may be publishing: the log then ends in ``RCLError: Failed to
+publish: publisher's context is invalid`` or the executor's ``failed to initialize wait set``.
+``run`` therefore starts rclpy without them and turns SIGINT and SIGTERM into a stop request
+(``StopSignals``): the executor finishes the callback it is in and returns, the node stops the
+robot and its timers (``close``), is destroyed, and only then does the context go. A requested
+stop exits with code 0, a ``StartupError`` with 1 (one FATAL line, no traceback).
+"""
 
 from __future__ import annotations
 
-import array
+import functools
+import os
+import signal
 import sys
-from typing import Callable, Sequence
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.logging import get_logger
 from rclpy.node import Node
-from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 
-from fivebar_driver.params import DOUBLE, DOUBLE_ARRAY, ParamSpec, usage
-from fivebar_interfaces_py import qos
-from fivebar_interfaces_py.parameters import START_VALUE_ERRORS, start_value_error
+from fivebar_interfaces_py.param_spec import ParamSpec, usage
+from fivebar_interfaces_py.parameters import StartupError
 
-_TYPES = {DOUBLE_ARRAY: Parameter.Type.DOUBLE_ARRAY}
-
-# the nodes' endpoints go without QoS-event waitables (see fivebar_interfaces_py.qos)
-NO_EVENTS_PUB, NO_EVENTS_SUB = qos.NO_EVENTS_PUB, qos.NO_EVENTS_SUB
+F = TypeVar('F', bound=Callable[..., Any])
 
 
-class StartupError(RuntimeError):
-    """The node cannot start (bad profile, ...); the message is one line for the log."""
+def _ignore(signum: int, frame: Any) -> None:
+    """Python-level handler: the wake-up fd has told StopSignals already."""
 
 
-def declare(node: Node, specs: Sequence[ParamSpec]) -> None:
-    """Declare every parameter of ``specs`` with its descriptor (unit, range, read-only).
+class StopSignals:
+    """SIGINT and SIGTERM set ``requested`` (an Event) and ``received`` (the signal's name).
 
-    A start value of the wrong type or out of range is a StartupError: a misconfigured launch
-    should stop with one line, not run on a default it did not ask for.
+    Python runs a signal handler in the main thread between two bytecodes, possibly in the
+    middle of a callback, and not at all while the executor waits inside rcl. So the handler does
+    nothing; the C-level handler writes the signal number to the wake-up fd at once, and a thread
+    of this class reads it, sets the request and calls ``wake`` (attached by ``run``: it triggers
+    a guard condition, so that the executor's ``spin_once`` returns).
     """
-    for s in specs:
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested = threading.Event()
+        self.received: str | None = None
+        self._lock = threading.Lock()
+        self._wake: Callable[[], None] | None = None
+        self._read, self._write = os.pipe()
+        os.set_blocking(self._write, False)
+        self._old_fd = signal.set_wakeup_fd(self._write, warn_on_full_buffer=False)
+        self._old = {s: signal.signal(s, _ignore) for s in self.SIGNALS}
+        self._thread = threading.Thread(target=self._relay, name='stop-signals', daemon=True)
+        self._thread.start()
+
+    def attach(self, wake: Callable[[], None] | None) -> None:
+        """What to call when a stop is requested (None: nothing, e.g. before a node goes)."""
+        with self._lock:
+            self._wake = wake
+        if wake is not None and self.requested.is_set():
+            wake()
+
+    def _relay(self) -> None:
+        wanted = {int(s) for s in self.SIGNALS}
+        while True:
+            try:
+                data = os.read(self._read, 64)
+            except OSError:
+                return
+            if not data:
+                return   # close(): the write end is gone
+            for signum in data:
+                if signum in wanted and not self.requested.is_set():
+                    self.received = signal.Signals(signum).name
+                    self.requested.set()
+                    with self._lock:
+                        if self._wake is not None:
+                            self._wake()
+
+    def close(self) -> None:
+        """Restore the previous handlers and end the thread."""
+        self.attach(None)
+        signal.set_wakeup_fd(self._old_fd)
+        for s, handler in self._old.items():
+            signal.signal(s, handler)
+        os.close(self._write)
+        self._thread.join(5.0)
+        os.close(self._read)
+
+
+def while_context_ok(callback: F) -> F:
+    """Guard a node's timer callback against a context shut down under it.
+
+    Under ``run`` the context outlives every callback; a node embedded elsewhere (rclpy's
+    default signal handlers, a launch of its own) may see it go mid-callback: the callback
+    then returns quietly instead of ending the process with ``RCLError`` from ``publish``.
+    """
+    @functools.wraps(callback)
+    def guarded(node: Node, *args: Any) -> Any:
+        if not node.context.ok():
+            return None
         try:
-            _declare_one(node, s)
-        except START_VALUE_ERRORS as exc:
-            raise StartupError(start_value_error(s.name, exc)) from None
+            return callback(node, *args)
+        except (_rclpy.RCLError, InvalidHandle):
+            if node.context.ok():
+                raise
+            return None
+    return guarded  # type: ignore[return-value]
 
 
-def _declare_one(node: Node, s: ParamSpec) -> None:
-    desc = ParameterDescriptor(description=s.description, read_only=s.read_only)
-    if s.range and s.type == DOUBLE:
-        desc.floating_point_range = [FloatingPointRange(
-            from_value=float(s.range[0]), to_value=float(s.range[1]), step=0.0)]
-    if s.type in _TYPES and not s.default:
-        # an empty list has no type of its own in rclpy: declare the type, then the value
-        node.declare_parameter(s.name, _TYPES[s.type], desc)
-        if node.get_parameter_or(s.name).type_ == Parameter.Type.NOT_SET:
-            node.set_parameters([Parameter(s.name, _TYPES[s.type], [])])
-    else:
-        node.declare_parameter(s.name, s.default, desc)
-
-
-def value(node: Node, name: str):
-    """A parameter's value with arrays as plain lists."""
-    v = node.get_parameter(name).value
-    return list(v) if isinstance(v, (array.array, list, tuple)) else v
-
-
-def run(args: Sequence[str] | None, prog: str, summary: str, specs: Sequence[ParamSpec],
-        make_node: Callable[[], Node]) -> int:
-    """main() as ros2/demos' talker: -h without ROS, then init, spin, clean shutdown."""
+def _arguments(args: Sequence[str] | None, prog: str, summary: str,
+               specs: Sequence[ParamSpec]) -> tuple[list[str] | None, int]:
+    """(ROS arguments, 0), or (None, exit code) after -h or a wrong argument."""
     argv = list(sys.argv[1:] if args is None else args)
     mine = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
     if '-h' in mine or '--help' in mine:
         print(usage(prog, summary, specs))
-        return 0
+        return None, 0
     if mine:
         print(f'{prog}: unknown argument {mine[0]!r} (ROS arguments go after --ros-args)',
               file=sys.stderr)
         print(usage(prog, summary, specs), file=sys.stderr)
-        return 2
-    rclpy.init(args=[prog, *argv])
-    node = None
-    code = 0
+        return None, 2
+    return argv, 0
+
+
+def run(args: Sequence[str] | None, prog: str, summary: str, specs: Sequence[ParamSpec],
+        make_node: Callable[[], Node]) -> int:
+    """main() as ros2/demos' talker: -h without ROS, then init, spin, clean shutdown.
+
+    The node may define ``close(reason)``: called after the spin ends and before the node is
+    destroyed (stop the robot, the timers).
+    """
+    argv, code = _arguments(args, prog, summary, specs)
+    if argv is None:
+        return code
+    stop = StopSignals()
+    node = executor = None
     try:
+        rclpy.init(args=[prog, *argv], signal_handler_options=SignalHandlerOptions.NO)
+        executor = SingleThreadedExecutor()
         node = make_node()
-        rclpy.spin(node)
+        executor.add_node(node)
+        # a guard condition with a callback: its trigger makes spin_once return (a bare
+        # executor.wake() would not); rclpy.spin's own loop otherwise, nothing added per cycle
+        stop.attach(node.create_guard_condition(lambda: None).trigger)
+        while node.context.ok() and not stop.requested.is_set():
+            executor.spin_once()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
         get_logger(prog).fatal(str(exc))
         code = 1
     finally:
+        stop.attach(None)
         if node is not None:
+            if hasattr(node, 'close'):
+                node.close(stop.received or 'shutdown')
             node.destroy_node()
+        if executor is not None:
+            executor.shutdown()
         rclpy.try_shutdown()
+        stop.close()
     return code

@@ -1,9 +1,12 @@
 """Parameters of the driver and the interferometer: declarations and pure validation (no rclpy).
 
-The nodes declare what ``DRIVER_PARAMS`` / ``INTERFEROMETER_PARAMS`` list (one place for names,
-defaults, units and ranges; ``usage`` prints them for ``-h``) and call the ``check_*`` functions
-from their on-set callbacks: each returns a one-line reason to refuse, or None. Nothing here has
-side effects, so a refused write changes nothing.
+The nodes declare what ``DRIVER_PARAMS`` / ``INTERFEROMETER_PARAMS`` list, plus the parameters of
+the backend they run on (``SIM_MOTOR_PARAMS`` / ``SIM_SENSOR_PARAMS`` for the simulation; the
+``backend`` choice itself is declared from ``fivebar_driver.hardware``): one place for names,
+defaults, units and ranges (``param_spec.ParamSpec``; ``usage`` prints them for ``-h``). They call
+the ``check_*`` functions from their on-set callbacks: each returns a one-line reason to refuse,
+or None. Nothing here has side effects, so a refused write changes nothing. The nominal geometry
+is ``kinematics.NOMINAL``.
 
 The calibration file (``calibration_file``) is a parameters YAML in ``--params-file`` format::
 
@@ -22,129 +25,110 @@ even where what is left still parses (``home_position`` without ``link_lengths``
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
 
 from fivebar_interfaces_py import kinematics, measurement, names
+from fivebar_interfaces_py.param_spec import ParamSpec, usage
 
-DOUBLE, DOUBLE_ARRAY, INTEGER, BOOL, STRING = 'double', 'double[]', 'integer', 'bool', 'string'
+__all__ = ['ParamSpec', 'usage']   # re-exported: the nodes' -h
 
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One parameter: name, default, type, description (with its unit), range, read-only."""
-
-    name: str
-    default: Any
-    type: str
-    description: str
-    range: tuple[float, float] | None = None
-    read_only: bool = False
-
-
-NOMINAL_HOME = (math.pi / 4, 3 * math.pi / 4)
-NOMINAL_LENGTHS = (0.025, 0.070, 0.100)
+# the designed geometry is kinematics.NOMINAL: these are its values as parameters hold them
+_HOME = tuple(kinematics.NOMINAL.home.tolist())
+_LENGTHS = tuple(kinematics.NOMINAL.link_lengths.tolist())
 GEOMETRY = (names.P_HOME_POSITION, names.P_LINK_LENGTHS, names.P_LINK_LENGTHS_EXTENDED)
 
 DRIVER_PARAMS = (
-    ParamSpec(names.P_HOME_POSITION, list(NOMINAL_HOME), DOUBLE_ARRAY,
-              'believed joint angles (theta10, theta20) at the home index pulses, rad'),
-    ParamSpec(names.P_LINK_LENGTHS, list(NOMINAL_LENGTHS), DOUBLE_ARRAY,
-              'link lengths (e, l1, l2) of the paper model, m'),
-    ParamSpec(names.P_LINK_LENGTHS_EXTENDED, [], DOUBLE_ARRAY,
-              'one length per link (e, l11, l12, l21, l22), m; empty = use link_lengths'),
-    ParamSpec(names.P_NOMINAL_HOME, list(NOMINAL_HOME), DOUBLE_ARRAY,
-              'designed home joint angles, rad', read_only=True),
-    ParamSpec(names.P_NOMINAL_LENGTHS, list(NOMINAL_LENGTHS), DOUBLE_ARRAY,
-              'designed link lengths (e, l1, l2), m', read_only=True),
-    ParamSpec(names.P_HOME_BOUND, 0.2, DOUBLE,
-              'largest accepted |home_position - nominal_home_position| per joint, rad',
+    ParamSpec(names.P_HOME_POSITION, list(_HOME),
+              'believed joint angles (theta10, theta20) at the home index pulses', 'rad',
+              length=(2,)),
+    ParamSpec(names.P_LINK_LENGTHS, list(_LENGTHS),
+              'link lengths (e, l1, l2) of the paper model', 'm', length=(3,)),
+    ParamSpec(names.P_LINK_LENGTHS_EXTENDED, [],
+              'one length per link (e, l11, l12, l21, l22); empty = use link_lengths', 'm',
+              length=(0, 5)),
+    ParamSpec(names.P_NOMINAL_HOME, list(_HOME), 'designed home joint angles', 'rad',
+              read_only=True, length=(2,)),
+    ParamSpec(names.P_NOMINAL_LENGTHS, list(_LENGTHS),
+              'designed link lengths (e, l1, l2)', 'm', read_only=True, length=(3,)),
+    ParamSpec(names.P_HOME_BOUND, 0.2,
+              'largest accepted |home_position - nominal_home_position| per joint', 'rad',
               (0.0, math.pi), read_only=True),
-    ParamSpec(names.P_LENGTH_BOUND, 0.002, DOUBLE,
-              'largest accepted |length - nominal length| per link, m', (0.0, 0.05),
+    ParamSpec(names.P_LENGTH_BOUND, 0.002,
+              'largest accepted |length - nominal length| per link', 'm', (0.0, 0.05),
               read_only=True),
-    ParamSpec(names.P_CALIBRATION_FILE, '', STRING,
+    ParamSpec(names.P_CALIBRATION_FILE, '',
               'parameters YAML (--params-file format) with home_position/link_lengths, '
               'loaded at start; empty = none', read_only=True),
-    ParamSpec(names.P_PUBLISH_RATE, 100.0, DOUBLE,
-              'control loop and joint_states/corrected_pose rate, Hz', (1.0, 2000.0)),
-    ParamSpec(names.P_TIME_SCALE, 1.0, DOUBLE,
-              'simulated seconds per wall-clock second (> 1 runs faster than real time)',
+    ParamSpec(names.P_PUBLISH_RATE, 100.0,
+              'control loop and joint_states/corrected_pose rate', 'Hz', (1.0, 2000.0)),
+    ParamSpec(names.P_TIME_SCALE, 1.0,
+              'simulated seconds per wall-clock second (> 1 runs faster than real time)', 's/s',
               (0.01, 1000.0)),
-    ParamSpec(names.P_MAX_VELOCITY, 2.0, DOUBLE, 'joint velocity limit of moves, rad/s',
+    ParamSpec(names.P_MAX_VELOCITY, 2.0, 'joint velocity limit of moves', 'rad/s',
               (1e-3, 50.0)),
-    ParamSpec(names.P_MAX_ACCELERATION, 20.0, DOUBLE,
-              'joint acceleration limit of moves, rad/s^2', (1e-3, 1000.0)),
-    ParamSpec(names.P_HOMING_VELOCITY, 0.5, DOUBLE, 'joint velocity while homing, rad/s',
+    ParamSpec(names.P_MAX_ACCELERATION, 20.0, 'joint acceleration limit of moves', 'rad/s^2',
+              (1e-3, 1000.0)),
+    ParamSpec(names.P_HOMING_VELOCITY, 0.5, 'joint velocity while homing', 'rad/s',
               (1e-3, 10.0)),
-    ParamSpec(names.P_JOINT_LOWER, [-0.5, math.pi - 2.0], DOUBLE_ARRAY,
-              'lower joint limits (motor_1, motor_2) of commanded moves, rad'),
-    ParamSpec(names.P_JOINT_UPPER, [2.0, math.pi + 0.5], DOUBLE_ARRAY,
-              'upper joint limits (motor_1, motor_2) of commanded moves, rad'),
-    ParamSpec(names.P_SINGULARITY_MARGIN, kinematics.DEFAULT_SINGULARITY_MARGIN, DOUBLE,
-              'refuse targets and paths whose singularity measure (|sin|) is below this, 1',
+    ParamSpec(names.P_JOINT_LOWER, [-0.5, math.pi - 2.0],
+              'lower joint limits (motor_1, motor_2) of commanded moves', 'rad', length=(2,)),
+    ParamSpec(names.P_JOINT_UPPER, [2.0, math.pi + 0.5],
+              'upper joint limits (motor_1, motor_2) of commanded moves', 'rad', length=(2,)),
+    ParamSpec(names.P_SINGULARITY_MARGIN, kinematics.DEFAULT_SINGULARITY_MARGIN,
+              'refuse targets and paths whose singularity measure (|sin|) is below this', '1',
               (0.0, 0.99)),
-    ParamSpec(names.P_COUNTS_PER_REV, 2 ** 22, INTEGER,
-              'encoder counts per revolution, 1', read_only=True),
-    ParamSpec(names.P_INDEX_PER_REV, 64, INTEGER,
-              'encoder index pulses per revolution, 1', read_only=True),
-    ParamSpec(names.P_SWITCH_SIGMA, 0.001, DOUBLE,
-              'trigger noise (standard deviation) of the simulated home switches, rad',
-              (0.0, 0.1)),
-    ParamSpec(names.P_INDEX_MARGIN, 0.01, DOUBLE,
-              'a switch triggering this close to an index pulse is an index-slip risk, rad',
+    ParamSpec(names.P_COUNTS_PER_REV, 2 ** 22, 'encoder counts per revolution', '1',
+              read_only=True),
+    ParamSpec(names.P_INDEX_PER_REV, 64, 'encoder index pulses per revolution', '1',
+              read_only=True),
+    ParamSpec(names.P_INDEX_MARGIN, 0.01,
+              'a switch triggering this close to an index pulse is an index-slip risk', 'rad',
               (0.0, 0.05)),
-    ParamSpec(names.P_REFUSE_INDEX_RISK, True, BOOL,
+    ParamSpec(names.P_REFUSE_INDEX_RISK, True,
               'refuse homing on an index-slip risk (true) or home and warn (false)'),
-    ParamSpec(names.P_SIM_PROFILE, 'paper_simulation', STRING,
+)
+
+#: Parameters of the simulated motors (backend 'sim'), declared only for that backend.
+SIM_MOTOR_PARAMS = (
+    ParamSpec(names.P_SIM_PROFILE, 'paper_simulation',
               'simulation profile (the true robot): a name in share/fivebar_driver/config/'
               'sim_profiles or a YAML path', read_only=True),
-    ParamSpec(names.P_SIM_SEED, -1, INTEGER,
-              'seed of the simulated switch noise; -1 = fresh entropy', read_only=True),
+    ParamSpec(names.P_SIM_SEED, -1, 'seed of the simulated switch noise; -1 = fresh entropy',
+              read_only=True),
+    ParamSpec(names.P_SWITCH_SIGMA, 0.001,
+              'trigger noise (standard deviation) of the simulated home switches', 'rad',
+              (0.0, 0.1)),
 )
 
 INTERFEROMETER_PARAMS = (
-    ParamSpec(names.P_MODE, measurement.DISPLACEMENT, STRING,
-              'displacement (since the last ~/zero) or absolute (base-frame positions)'),
-    ParamSpec(names.P_NOISE_SIGMA, [1e-5, 1e-5], DOUBLE_ARRAY,
-              'Gaussian noise standard deviation per axis (x, y), m'),
-    ParamSpec(names.P_RESOLUTION, 1e-9, DOUBLE, 'reading resolution (quantisation step), m',
-              (0.0, 1e-3)),
-    ParamSpec(names.P_MISALIGNMENT, 0.0, DOUBLE,
-              'beam-axis misalignment: rotation of the beams vs the base frame, rad; added to '
-              "the sim_profile's frame_rotation", (-0.1, 0.1)),
-    ParamSpec(names.P_RATE, 100.0, DOUBLE, 'sample rate of measured_position, Hz',
-              (0.1, 2000.0)),
-    ParamSpec(names.P_BEAM_INTERRUPTED, False, BOOL,
-              'fault injection: beam blocked; no samples, diagnostics ERROR until ~/zero'),
-    ParamSpec(names.P_SEED, -1, INTEGER, 'seed of the noise; -1 = fresh entropy',
-              read_only=True),
-    ParamSpec(names.P_SIM_PROFILE, '', STRING,
-              'simulation profile whose frame_rotation the beams see (rad); empty = none',
-              read_only=True),
+    ParamSpec(names.P_MODE, measurement.DISPLACEMENT,
+              'displacement (since the last ~/zero) or absolute (base-frame positions)',
+              choices=measurement.MODES),
+    ParamSpec(names.P_RATE, 100.0, 'sample rate of measured_position', 'Hz', (0.1, 2000.0)),
 )
 
-
-def usage(prog: str, summary: str, specs: Sequence[ParamSpec]) -> str:
-    """Text of ``-h``: synopsis, ROS arguments and every parameter with default and unit."""
-    lines = [
-        f'usage: {prog} [-h] [--ros-args -r __ns:=/NS -r __node:=NAME -p NAME:=VALUE '
-        '--params-file FILE ...]',
-        '',
-        summary,
-        '',
-        'parameters (set with -p NAME:=VALUE or --params-file; SI units):',
-    ]
-    for s in specs:
-        ro = ', read only' if s.read_only else ''
-        rng = f', range [{s.range[0]:g}, {s.range[1]:g}]' if s.range else ''
-        lines.append(f'  {s.name} ({s.type}{ro}{rng}) default {s.default!r}')
-        lines.append(f'      {s.description}')
-    return '\n'.join(lines)
+#: Parameters of the simulated interferometer (backend 'sim'), declared only for that backend.
+SIM_SENSOR_PARAMS = (
+    ParamSpec(names.P_NOISE_SIGMA, [1e-5, 1e-5],
+              'Gaussian noise standard deviation per axis (x, y)', 'm', length=(2,)),
+    ParamSpec(names.P_RESOLUTION, 1e-9, 'reading resolution (quantisation step)', 'm',
+              (0.0, 1e-3)),
+    ParamSpec(names.P_MISALIGNMENT, 0.0,
+              "beam-axis misalignment: rotation of the beams vs the base frame, added to the "
+              "sim_profile's frame_rotation", 'rad', (-0.1, 0.1)),
+    ParamSpec(names.P_BEAM_INTERRUPTED, False,
+              'fault injection: beam blocked; no samples, diagnostics ERROR until ~/zero'),
+    ParamSpec(names.P_SEED, -1, 'seed of the noise; -1 = fresh entropy', read_only=True),
+    ParamSpec(names.P_SIM_PROFILE, '',
+              'simulation profile whose frame_rotation the beams see; empty = none',
+              read_only=True),
+)
 
 
 # -- value checks -----------------------------------------------------------------------------
@@ -176,8 +160,10 @@ def as_vector(name: str, value: Any, n: int | Sequence[int]) -> tuple[np.ndarray
 
 @dataclass(frozen=True)
 class GeometryBounds:
-    nominal_home: tuple[float, float] = NOMINAL_HOME
-    nominal_lengths: tuple[float, float, float] = NOMINAL_LENGTHS
+    """Accepted geometry: within ``home_bound`` / ``length_bound`` of the nominal values."""
+
+    nominal_home: tuple[float, float] = _HOME
+    nominal_lengths: tuple[float, float, float] = _LENGTHS
     home_bound: float = 0.2
     length_bound: float = 0.002
 
@@ -189,17 +175,18 @@ class GeometryBounds:
 
 def _within(name: str, v: np.ndarray, nominal: np.ndarray, bound: float, unit: str,
             labels: Sequence[str]) -> str | None:
+    """Reason naming every element farther than ``bound`` from nominal, or None."""
     off = np.abs(v - nominal)
-    i = int(np.argmax(off))
-    if off[i] > bound:
-        return (f'{name} {labels[i]} = {v[i]:.6g} {unit} is {off[i]:.3g} {unit} from nominal '
-                f'{nominal[i]:.6g} {unit}, more than the bound {bound:.3g} {unit}')
+    bad = [f'{labels[i]} = {v[i]:.6g} {unit} is {off[i]:.3g} {unit} from nominal '
+           f'{nominal[i]:.6g} {unit}' for i in np.flatnonzero(off > bound).tolist()]
+    if bad:
+        return f'{name} {" and ".join(bad)}, more than the bound {bound:.3g} {unit}'
     return None
 
 
 def check_home_position(value: Any, bounds: GeometryBounds) -> str | None:
     v, reason = as_vector(names.P_HOME_POSITION, value, 2)
-    if reason:
+    if v is None:
         return reason
     return _within(names.P_HOME_POSITION, v, np.asarray(bounds.nominal_home), bounds.home_bound,
                    'rad', ('theta10', 'theta20'))
@@ -207,7 +194,7 @@ def check_home_position(value: Any, bounds: GeometryBounds) -> str | None:
 
 def check_link_lengths(value: Any, bounds: GeometryBounds) -> str | None:
     v, reason = as_vector(names.P_LINK_LENGTHS, value, 3)
-    if reason:
+    if v is None:
         return reason
     return _within(names.P_LINK_LENGTHS, v, np.asarray(bounds.nominal_lengths),
                    bounds.length_bound, 'm', ('e', 'l1', 'l2'))
@@ -215,7 +202,7 @@ def check_link_lengths(value: Any, bounds: GeometryBounds) -> str | None:
 
 def check_link_lengths_extended(value: Any, bounds: GeometryBounds) -> str | None:
     v, reason = as_vector(names.P_LINK_LENGTHS_EXTENDED, value, (0, 5))
-    if reason or v.size == 0:
+    if v is None or v.size == 0:
         return reason
     return _within(names.P_LINK_LENGTHS_EXTENDED, v, bounds.nominal_extended,
                    bounds.length_bound, 'm', ('e', 'l11', 'l12', 'l21', 'l22'))
@@ -279,11 +266,11 @@ def check_driver_write(changes: Mapping[str, Any], current: Mapping[str, Any],
     if limits:
         lo, reason = as_vector(names.P_JOINT_LOWER,
                                changes.get(names.P_JOINT_LOWER, current[names.P_JOINT_LOWER]), 2)
-        if reason:
+        if lo is None:
             return reason
         hi, reason = as_vector(names.P_JOINT_UPPER,
                                changes.get(names.P_JOINT_UPPER, current[names.P_JOINT_UPPER]), 2)
-        if reason:
+        if hi is None:
             return reason
         if np.any(lo >= hi):
             return 'joint_lower_limits must be below joint_upper_limits'
@@ -296,7 +283,7 @@ def check_interferometer_write(changes: Mapping[str, Any]) -> str | None:
                 f'got {changes[names.P_MODE]!r}')
     if names.P_NOISE_SIGMA in changes:
         v, reason = as_vector(names.P_NOISE_SIGMA, changes[names.P_NOISE_SIGMA], 2)
-        if reason:
+        if v is None:
             return reason
         if np.any(v < 0):
             return 'noise_sigma must be >= 0 (m)'

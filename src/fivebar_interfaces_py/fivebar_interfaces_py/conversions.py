@@ -7,7 +7,7 @@ Every converter that reads a message checks what it reads: non-finite or missing
 from __future__ import annotations
 
 import math
-from typing import Iterable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -22,8 +22,8 @@ def stamp_to_sec(stamp: Time) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def joint_state(stamp: Time, position: Sequence[float],
-                velocity: Sequence[float] | None = None) -> JointState:
+def joint_state(stamp: Time, position: Sequence[float] | np.ndarray,
+                velocity: Sequence[float] | np.ndarray | None = None) -> JointState:
     msg = JointState()
     msg.header.stamp = stamp
     msg.name = list(names.JOINT_NAMES)
@@ -64,7 +64,8 @@ def joint_velocities(msg: JointState) -> np.ndarray:
     return v
 
 
-def pose_stamped(stamp: Time, xy: Sequence[float], frame: str = names.BASE_FRAME) -> PoseStamped:
+def pose_stamped(stamp: Time, xy: Sequence[float] | np.ndarray,
+                 frame: str = names.BASE_FRAME) -> PoseStamped:
     msg = PoseStamped()
     msg.header.stamp = stamp
     msg.header.frame_id = frame
@@ -83,7 +84,7 @@ def pose_xy(msg: PoseStamped, frame: str = names.BASE_FRAME) -> np.ndarray:
     return xy
 
 
-def point_stamped(stamp: Time, xy: Sequence[float], frame: str) -> PointStamped:
+def point_stamped(stamp: Time, xy: Sequence[float] | np.ndarray, frame: str) -> PointStamped:
     msg = PointStamped()
     msg.header.stamp = stamp
     msg.header.frame_id = frame
@@ -122,7 +123,3 @@ def _fmt(v) -> str:
         return ','.join(_fmt(float(x)) if isinstance(x, (float, np.floating)) else str(x)
                         for x in v)
     return str(v)
-
-
-def float_list(values: Iterable) -> list[float]:
-    return [float(v) for v in values]

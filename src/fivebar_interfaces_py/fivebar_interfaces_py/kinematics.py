@@ -18,8 +18,8 @@ its value is the finite nearest solution (square roots of negative discriminants
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Sequence
 
 import numpy as np
 
@@ -63,15 +63,15 @@ class FiveBarParams:
 
     @classmethod
     def from_lengths(
-        cls, home: Sequence[float] = (np.pi / 4, 3 * np.pi / 4),
-        link_lengths: Sequence[float] = (0.025, 0.070, 0.100),
-    ) -> 'FiveBarParams':
+        cls, home: Sequence[float] | np.ndarray = (np.pi / 4, 3 * np.pi / 4),
+        link_lengths: Sequence[float] | np.ndarray = (0.025, 0.070, 0.100),
+    ) -> FiveBarParams:
         """Paper model: home (theta10, theta20) and link_lengths (e, l1, l2)."""
         e, l1, l2 = (float(v) for v in link_lengths)
         return cls(float(home[0]), float(home[1]), e, l1, l1, l2, l2)
 
     @classmethod
-    def from_vector(cls, x: Sequence[float]) -> 'FiveBarParams':
+    def from_vector(cls, x: Sequence[float] | np.ndarray) -> FiveBarParams:
         return cls(*(float(v) for v in x))
 
     def vector(self) -> np.ndarray:
@@ -90,10 +90,10 @@ class FiveBarParams:
     def symmetric(self) -> bool:
         return self.l11 == self.l12 and self.l21 == self.l22
 
-    def with_home(self, home: Sequence[float]) -> 'FiveBarParams':
+    def with_home(self, home: Sequence[float] | np.ndarray) -> FiveBarParams:
         return replace(self, theta10=float(home[0]), theta20=float(home[1]))
 
-    def with_lengths(self, link_lengths: Sequence[float]) -> 'FiveBarParams':
+    def with_lengths(self, link_lengths: Sequence[float] | np.ndarray) -> FiveBarParams:
         e, l1, l2 = (float(v) for v in link_lengths)
         return replace(self, e=e, l11=l1, l12=l1, l21=l2, l22=l2)
 
@@ -321,10 +321,10 @@ def home_point(p: FiveBarParams = NOMINAL) -> np.ndarray:
     return forward(p.home, p).values
 
 
-def grid(n: int, half_width: float, center: Sequence[float] | None = None) -> np.ndarray:
+def grid(n: int, half_width: float,
+         center: Sequence[float] | np.ndarray | None = None) -> np.ndarray:
     """Square n x n grid of points (n*n, 2), +-half_width around center (default nominal home)."""
-    if center is None:
-        center = home_point(NOMINAL)
+    c = home_point(NOMINAL) if center is None else center
     s = np.linspace(-half_width, half_width, n) if n > 1 else np.zeros(1)
-    xx, yy = np.meshgrid(center[0] + s, center[1] + s)
+    xx, yy = np.meshgrid(c[0] + s, c[1] + s)
     return np.column_stack([xx.ravel(), yy.ravel()])

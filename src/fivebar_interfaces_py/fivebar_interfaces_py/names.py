@@ -124,3 +124,60 @@ CAL_KEY_POINT = 'point'                  # points measured so far
 CAL_KEY_TOTAL = 'total'                  # points to measure (sweep + verification before/after)
 CAL_KEY_ETA = 'eta_s'                    # s, estimated wall time left
 CAL_KEY_RUNNING = 'running'              # true|false
+
+# -- Hardware backends (driver and interferometer) ---------------------------------------------
+# Parameter ``backend`` of both nodes (string, read only) picks the hardware behind the node's
+# seam; fivebar_driver.hardware maps each choice to its factory.
+P_BACKEND = 'backend'
+BACKEND_SIM = 'sim'                      # the simulated rig (sim_profile)
+
+# Text values of boolean diagnostics/status entries
+FLAG_TRUE = 'true'
+FLAG_FALSE = 'false'
+
+# -- Driver ~/status keys (DiagnosticStatus values, latched, published on every change) ---------
+DRIVER_KEY_STATE = 'state'               # DRIVER_STATES
+DRIVER_KEY_HOMED = 'homed'               # FLAG_TRUE | FLAG_FALSE
+DRIVER_KEY_LAST_COMMAND = 'last_command'  # 'none' | 'accepted: ...' | 'refused: <what>: <why>'
+DRIVER_KEY_ACCEPTED = 'commands_accepted'  # int
+DRIVER_KEY_REFUSED = 'commands_refused'  # int
+DRIVER_KEY_SWITCH_TO_INDEX = 'switch_to_index'  # rad, two values 'a,b' (measured at homing)
+DRIVER_KEY_INDEX_RISK = 'index_risk'     # FLAG_TRUE | FLAG_FALSE
+DRIVER_KEY_HOME_POSITION = 'home_position'  # rad, 'a,b' (adopted)
+DRIVER_KEY_LINK_LENGTHS = 'link_lengths'  # m, 'e,l1,l2' (adopted)
+DRIVER_KEY_LINK_LENGTHS_EXTENDED = 'link_lengths_extended'  # m, five values or ''
+DRIVER_KEY_CALIBRATION_FILE = 'calibration_file_status'  # 'none' | 'loaded ...' | 'error: ...'
+DRIVER_KEY_BACKEND = 'backend'           # P_BACKEND choice the driver runs on
+DRIVER_KEY_SIM_PROFILE = 'sim_profile'   # simulation profile name (sim backend only)
+# Driver states (values of DRIVER_KEY_STATE and of LOOP_KEY_STATE)
+STATE_UNHOMED = 'unhomed'
+STATE_HOMING = 'homing'
+STATE_IDLE = 'idle'
+STATE_MOVING = 'moving'
+DRIVER_STATES = (STATE_UNHOMED, STATE_HOMING, STATE_IDLE, STATE_MOVING)
+
+# -- Driver control-loop health on /diagnostics (1 Hz, status named after the driver's FQN) ---
+LOOP_KEY_PUBLISH_RATE = 'publish_rate'   # Hz, the configured rate
+LOOP_KEY_RATE = 'loop_rate'              # Hz, measured over the last period
+LOOP_KEY_CYCLES = 'cycles'               # joint_states published so far
+LOOP_KEY_LAST_STAMP = 'last_stamp'       # 'sec.nanosec' of the last joint_states
+LOOP_KEY_STATE = 'state'                 # DRIVER_STATES
+
+# -- Position sensor wire contract (interferometer or laser tracker) ----------------------------
+# What any sensor node must offer so that the calibration can use it (docs/CONTRACT.md, "Bringing
+# your own interferometer or laser tracker"):
+#   * MEASURED_POSITION (geometry_msgs/PointStamped, frame INTERFEROMETER_FRAME, m, qos.SENSOR),
+#     stamped when the measured position was true;
+#   * ZERO (std_srvs/Trigger): zero on a position measured after the request;
+#   * DIAGNOSTICS: one DiagnosticStatus named after the node's fully qualified name with the
+#     keys below (level OK measuring, WARN not zeroed / no signal, ERROR beam interrupted).
+DIAG_MODE = 'mode'                       # MODES: 'displacement' | 'absolute'
+DIAG_ZEROED = 'zeroed'                   # FLAG_TRUE | FLAG_FALSE
+DIAG_BEAM = 'beam'                       # BEAM_OK | BEAM_INTERRUPTED
+DIAG_ZERO_EPOCH = 'zero_epoch'           # int, +1 on every zero: a change means re-zeroed
+DIAG_SAMPLES_PUBLISHED = 'samples_published'  # int, measured_position messages so far
+DIAG_NOISE_SIGMA = 'noise_sigma'         # m, 'sx,sy': standard deviation per axis (x, y)
+DIAG_ROTATION = 'rotation'               # rad, beams vs base frame (simulated sensor)
+DIAG_RESOLUTION = 'resolution'           # m, quantisation step (simulated sensor)
+BEAM_OK = 'ok'                           # readings valid
+BEAM_INTERRUPTED = 'interrupted'         # count lost: no samples until ZERO

@@ -3,11 +3,23 @@
 * interferometer samples: ``qos_profile_sensor_data`` (best effort, keep last 5);
 * joint states and poses: reliable, keep last 10 (as joint_state_broadcaster);
 * latched things (a calibration result, driver status): reliable, transient local, depth 1.
+
+``publisher`` / ``subscription`` create endpoints without QoS-event waitables (see below), the
+one way the nodes create theirs.
 """
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
 
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import (
-    DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data,
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
 )
 
 SENSOR = qos_profile_sensor_data
@@ -34,3 +46,16 @@ LATEST_STATE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+def publisher(node: Any, msg_type: type, topic: str, profile: QoSProfile, **kwargs: Any):
+    """``node.create_publisher`` without QoS-event waitables (NO_EVENTS_PUB)."""
+    return node.create_publisher(msg_type, topic, profile, event_callbacks=NO_EVENTS_PUB,
+                                 **kwargs)
+
+
+def subscription(node: Any, msg_type: type, topic: str, callback: Callable[[Any], None],
+                 profile: QoSProfile, **kwargs: Any):
+    """``node.create_subscription`` without QoS-event waitables (NO_EVENTS_SUB)."""
+    return node.create_subscription(msg_type, topic, callback, profile,
+                                    event_callbacks=NO_EVENTS_SUB, **kwargs)
