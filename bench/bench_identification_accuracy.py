@@ -39,22 +39,13 @@ import argparse
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-try:
-    import fivebar_calibration.identification  # noqa: F401
-except ImportError:
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'fivebar_calibration'))
-
-from fivebar_interfaces_py import kinematics as kin  # noqa: E402
-
-from fivebar_calibration.identification import (identify, kfold, position_errors,  # noqa: E402
-                                                select_poses)
-from fivebar_calibration.identification import model_fit as mf  # noqa: E402
-from fivebar_calibration.study import (crb, paper_grid, paper_truth,  # noqa: E402
-                                       simulate_sweep)
+from fivebar_calibration.identification import identify, kfold, position_errors, select_poses
+from fivebar_calibration.identification import model_fit as mf
+from fivebar_calibration.study import crb, paper_grid, paper_truth, simulate_sweep, truth_vector
+from fivebar_interfaces_py import kinematics as kin
 
 MODES = ('displacement', 'absolute')
 # (sigma, with dL, param_set) where the fitted model is the true one
@@ -76,8 +67,7 @@ def monte_carlo(trials: int, seed: int):
     for ci, (sigma, dl, ps) in enumerate(CONFIGS):
         true = paper_truth(dl)
         names = mf.free_names(ps)
-        truth = np.array([np.mean([dict(zip(kin.PARAM_NAMES, true.vector()))[s]
-                                   for s in mf.FREE_TO_FULL[n]]) for n in names])
+        truth = truth_vector(true, names)
         for mi, mode in enumerate(MODES):
             rng = np.random.default_rng([seed, ci, mi])
             est, hit, lin, fails = [], [], [], 0
@@ -137,7 +127,7 @@ def efficiency(trials: int, seed: int, more: dict | None = None) -> bool:
         plain, _ = _ratios(err, bound)
         cv, se = _ratios(err, bound, lin)
         parts = ', '.join(f'{n} {a:.3f}/{b:.4f}+-{s:.0e}'
-                          for n, a, b, s in zip(names, plain, cv, se))
+                          for n, a, b, s in zip(names, plain, cv, se, strict=True))
         print(f'  {_label(*key):45s} {parts}' + (f'  ({fails} failed)' if fails else ''))
     (wp, wpl, _), allp = _worst(res, False)
     (wc, wcl, wcs), allc = _worst(res, True)
@@ -166,8 +156,9 @@ def coverage(trials: int, seed: int, res: dict | None = None) -> bool:
     for key, (_, hit, _, _, names, _, _) in res.items():
         c = hit.mean(axis=0)
         hits.append(hit.ravel())
-        print(f'  {_label(*key):45s} ' + ', '.join(f'{n} {v:.3f}' for n, v in zip(names, c)))
-        for n, v in zip(names, c):
+        print(f'  {_label(*key):45s} '
+              + ', '.join(f'{n} {v:.3f}' for n, v in zip(names, c, strict=True)))
+        for n, v in zip(names, c, strict=True):
             if v < worst_lo[0]:
                 worst_lo = (float(v), f'{_label(*key)} {n}')
             if v > worst_hi[0]:

@@ -27,23 +27,16 @@ import argparse
 import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 
-try:
-    import fivebar_calibration.identification  # noqa: F401
-except ImportError:
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'src' / 'fivebar_calibration'))
-
-from fivebar_interfaces_py import kinematics as kin  # noqa: E402
-
-from fivebar_calibration.identification import build_problem, identify  # noqa: E402
-from fivebar_calibration.identification import model_fit as mf  # noqa: E402
-from fivebar_calibration.identification import regression as reg  # noqa: E402
-from fivebar_calibration.identification.statistics import covariance  # noqa: E402
-from fivebar_calibration.study import paper_truth, simulate_sweep  # noqa: E402
+from fivebar_calibration.identification import build_problem, identify
+from fivebar_calibration.identification import model_fit as mf
+from fivebar_calibration.identification import regression as reg
+from fivebar_calibration.identification.statistics import covariance
+from fivebar_calibration.study import paper_truth, simulate_sweep
+from fivebar_interfaces_py import kinematics as kin
 
 
 def data(n: int, seed: int = 0):

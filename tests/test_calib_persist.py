@@ -32,7 +32,7 @@ def test_atomic_write_replaces_whole_and_leaves_no_temp_file(tmp_path):
     assert oct(path.stat().st_mode & 0o777) == oct(persist.FILE_MODE)
 
 
-WRITER = r"""
+WRITER = r'''
 import sys
 from fivebar_calibration import persist
 path = sys.argv[1]
@@ -42,7 +42,7 @@ print('ready', flush=True)
 while True:
     i += 1
     persist.atomic_write(path, f'version {i}\n' + big + f'\nend {i}\n')
-"""
+'''
 
 
 def test_a_writer_killed_at_random_moments_never_leaves_a_torn_file(tmp_path):

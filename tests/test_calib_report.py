@@ -2,8 +2,10 @@
 
 import numpy as np
 import pytest
+from ident_helpers import paper_truth, sweep
 
 from fivebar_calibration import plots, report
+from fivebar_calibration.identification import reading_residuals
 from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import measurement
 
@@ -16,7 +18,8 @@ def result_dict():
         'success': True, 'message': 'calibrated', 'driver': '/fivebar_driver', 'points': 49,
         'plan': 'grid 7x7 +-25 mm', 'mode': 'displacement', 'method': 'nlr',
         'param_set': 'home+lengths',
-        'nominal': {'home_position': [0.785398, 2.356194], 'link_lengths': [0.025, 0.07, 0.1]},
+        'nominal': {'home_position': kin.NOMINAL.home.tolist(),
+                    'link_lengths': kin.NOMINAL.link_lengths.tolist()},
         'identified': {'home_position': [0.734212, 2.420469],
                        'link_lengths': [0.024889896, 0.069854834, 0.099864719],
                        'values': {'theta10': 0.734212, 'theta20': 2.420469, 'e': 0.024889896,
@@ -63,18 +66,37 @@ def test_markdown_carries_provenance_and_plots():
     assert '| before (nominal) |' in md
 
 
-def test_reading_errors_vanish_for_the_true_model_and_not_for_nominal():
+def test_prediction_errors_vanish_for_the_true_model_and_not_for_nominal():
     rng = np.random.default_rng(0)
     dq = rng.uniform(-0.1, 0.1, (20, 2))
     for mode in measurement.MODES:
         meas = report.predicted_readings(dq, TRUE, mode)
-        assert np.allclose(report.reading_errors(dq, meas, TRUE, mode), 0.0, atol=1e-15)
-        assert np.linalg.norm(report.reading_errors(dq, meas, kin.NOMINAL, mode), axis=1).mean() \
-            > 1e-4
+        assert np.allclose(report.prediction_errors(dq, meas, TRUE, mode), 0.0, atol=1e-15)
+        assert np.linalg.norm(report.prediction_errors(dq, meas, kin.NOMINAL, mode),
+                              axis=1).mean() > 1e-4
     zero = kin.home_point(TRUE)
     c = kin.forward(TRUE.home + dq, TRUE).values
     m = measurement.to_measurement_frame(c, 'displacement', zero, 0.01)
     assert np.allclose(report.measured_positions(m, 'displacement', zero, 0.01), c, atol=1e-15)
+
+
+@pytest.mark.parametrize('mode', measurement.MODES)
+def test_prediction_errors_and_reading_residuals_are_opposite_quantities(mode):
+    # believed - measured (report) against measured - model (identification): one sign each
+    sw = sweep(mode, noise=1e-5, true=paper_truth(True), zero_dq=(0.01, -0.02))
+    err = report.prediction_errors(sw.dq, sw.meas, kin.NOMINAL, mode, sw.zero_dq, 2e-4)
+    res = reading_residuals(sw, kin.NOMINAL, 2e-4)
+    assert np.abs(err).max() > 1e-4 and np.array_equal(err, -res)
+
+
+def test_parameter_rows_show_each_parameter_in_its_registry_unit():
+    res = result_dict()
+    res['identified']['values'].update(rotation=3e-4, l11=0.07001)
+    rows = {r[0]: r for r in report.parameter_rows(res)[1:]}
+    assert rows['theta10'][1:] == ['0.734212', '[0.734100, 0.734300]', 'rad']
+    assert rows['e'][1:] == ['24.889896', '[24.870000, 24.910000]', 'mm']
+    assert rows['rotation'][1:] == ['0.000300', '-', 'rad']
+    assert rows['l11'][1] == '70.010000' and rows['l11'][3] == 'mm'
 
 
 def test_plots_write_pngs(tmp_path):

@@ -2,11 +2,16 @@
 
 import numpy as np
 import pytest
-from ident_helpers import NOMINAL, paper_grid, paper_truth, sweep
+from ident_helpers import paper_grid, paper_truth, sweep
 
-from fivebar_calibration.identification import (IdentificationError, assess, build_problem,
-                                                identify)
-from fivebar_calibration.identification import model_fit as mf
+from fivebar_calibration.identification import (
+    IdentificationError,
+    assess,
+    build_problem,
+    identify,
+    param_sets,
+)
+from fivebar_interfaces_py.kinematics import NOMINAL
 
 
 def test_lengths_from_three_points_are_refused():
@@ -14,7 +19,9 @@ def test_lengths_from_three_points_are_refused():
     rep = identify(sw, param_set='home+lengths')
     assert not rep.success
     assert 'too few points' in rep.message and 'home+lengths' in rep.message
-    assert 'at least 5 points' in rep.message and '--params home' in rep.message
+    assert 'at least 5 points' in rep.message and 'parameter set home' in rep.message
+    assert '--params' not in rep.message      # each interface names its own flag
+    assert rep.identifiability.suggested_param_set == 'home'
     assert '\n' not in rep.message
     # nothing to adopt: the nominal model comes back
     assert rep.params == NOMINAL and rep.methods == {}
@@ -31,7 +38,8 @@ def test_extended_refused_in_displacement_mode_on_a_small_grid():
     assert rep.message.startswith('refused: ')
     assert 'not identifiable' in rep.message
     assert rep.identifiability.weakest in rep.message
-    assert 'wider grid' in rep.message and '--params home+lengths' in rep.message
+    assert 'wider grid' in rep.message and 'parameter set home+lengths' in rep.message
+    assert rep.identifiability.suggested_param_set == 'home+lengths'
     # home+lengths from the same points is identifiable and succeeds
     ok = identify(sw, param_set='home+lengths')
     assert ok.success, ok.message
@@ -42,7 +50,7 @@ def test_extended_identifiable_on_the_paper_grid():
     info = assess(build_problem(sw, 'extended', 'displacement', NOMINAL)[0], param_set='extended')
     assert info.identifiable, info.message
     assert info.condition_number < 1e3
-    assert set(info.least_observable) == set(mf.PARAM_SETS['extended'])
+    assert set(info.least_observable) == set(param_sets.get('extended').free)
     assert info.predicted_std is not None
 
 

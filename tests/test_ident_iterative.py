@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
-from ident_helpers import NOMINAL, paper_truth, sweep
+from ident_helpers import paper_truth, sweep
 
 from fivebar_calibration.identification import build_problem, identify
 from fivebar_calibration.identification import iterative as itm
+from fivebar_interfaces_py.kinematics import NOMINAL
 
 MODES = ('displacement', 'absolute')
 
@@ -109,5 +110,8 @@ def test_checks_inputs():
 def test_facade_iterative_with_lengths_notes_home_only():
     rep = identify(sweep('absolute', noise=1e-5), method='iterative', param_set='home+lengths')
     assert rep.success, rep.message
-    assert any('home only' in w for w in rep.warnings)
+    assert any('identifies parameter set home only; e, l1, l2 kept at nominal' in w
+               for w in rep.warnings)
+    assert rep.param_set == 'home+lengths' and rep.identified_set == 'home'
+    assert rep.link_lengths_extended is None and rep.values().keys() == {'theta10', 'theta20'}
     assert np.allclose(rep.link_lengths, NOMINAL.link_lengths)

@@ -2,13 +2,14 @@
 
 import numpy as np
 import pytest
-from ident_helpers import FOUR_LINKS, NOMINAL, paper_grid, paper_truth, sweep
+from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, sweep
 
 from fivebar_calibration.identification import build_problem, identify
 from fivebar_calibration.identification import model_fit as mf
 from fivebar_calibration.identification import regression as reg
 from fivebar_calibration.identification.statistics import covariance
 from fivebar_calibration.study import simulate_sweep
+from fivebar_interfaces_py.kinematics import NOMINAL
 
 MODES = ('displacement', 'absolute')
 

@@ -2,13 +2,14 @@
 
 import numpy as np
 import pytest
-from ident_helpers import FOUR_LINKS, NOMINAL, paper_grid, paper_truth, sweep
+from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, sweep
 from scipy import stats as sst
 
 from fivebar_calibration.identification import build_problem, identify
 from fivebar_calibration.identification import regression as reg
 from fivebar_calibration.identification import statistics as st
 from fivebar_calibration.study import simulate_sweep
+from fivebar_interfaces_py.kinematics import NOMINAL
 
 
 def _nlparci_by_formula(x, r, j, alpha=0.05):
@@ -52,7 +53,7 @@ def test_interval_coverage_sanity():
     true = paper_truth(False)
     inside = []
     for seed in range(120):
-        rep = identify(sweep('absolute', noise=1e-5, seed=seed))
+        rep = identify(sweep('absolute', noise=1e-5, seed=seed), param_set='home')
         lo = np.array([rep.ci95[n][0] for n in ('theta10', 'theta20')])
         hi = np.array([rep.ci95[n][1] for n in ('theta10', 'theta20')])
         inside.append((lo <= true.home) & (true.home <= hi))
@@ -62,11 +63,14 @@ def test_interval_coverage_sanity():
 
 
 def test_chi2_accepts_the_right_model():
-    rep = identify(sweep('absolute', noise=1e-5, seed=8))
+    rep = identify(sweep('absolute', noise=1e-5, seed=8), param_set='home')
     chi2 = rep.methods['nlr'].chi2
     assert chi2.available and chi2.adequate
     assert 0.6 < chi2.reduced < 1.5
     assert chi2.dof == 2 * 64 - 2
+    assert rep.adequacy.adequate and rep.adequacy.suggested_param_set is None
+    assert rep.adequacy.dof == chi2.dof and rep.adequacy.p_value == chi2.p_value
+    assert not any('inadequate' in w for w in rep.warnings)
 
 
 def test_chi2_flags_an_unmodelled_robot_and_suggests_extended():
@@ -76,10 +80,35 @@ def test_chi2_flags_an_unmodelled_robot_and_suggests_extended():
     rep = identify(sw, param_set='home+lengths')
     chi2 = rep.methods['nlr'].chi2
     assert chi2.available and not chi2.adequate
-    assert 'extended' in chi2.message
-    assert any('inadequate' in w for w in rep.warnings)
+    # the verdict is data: the suggestion is a set name, the text names no interface's flag
+    ad = rep.adequacy
+    assert not ad.adequate and ad.suggested_param_set == 'extended'
+    assert ad.p_value < 1e-3 and ad.chi2 == pytest.approx(chi2.chi2) and ad.dof == 2 * 64 - 5
+    assert 'inadequate' in ad.text and '--params' not in ad.text and 'param_set' not in ad.text
+    assert ad.text in rep.warnings
+    assert rep.to_dict()['adequacy']['suggested_param_set'] == 'extended'
     ext = identify(sw, param_set='extended')
-    assert ext.methods['nlr'].chi2.adequate, ext.methods['nlr'].chi2.message
+    assert ext.adequacy.adequate, ext.adequacy.text
+    assert ext.adequacy.suggested_param_set is None
+
+
+def test_chi2_rejects_the_home_model_when_lengths_are_off_and_suggests_home_plus_lengths():
+    # the paper's dL (30 um) against 1 um noise: the home alone cannot absorb it
+    rep = identify(sweep('absolute', noise=1e-6, seed=2, true=paper_truth(True)),
+                   param_set='home')
+    assert rep.adequacy is not None and not rep.adequacy.adequate
+    assert rep.adequacy.suggested_param_set == 'home+lengths'
+
+
+def test_chi2_rejecting_the_largest_set_suggests_nothing():
+    # backlash-like error no registered model describes: a sign-dependent 20 um offset
+    sw = simulate_sweep(FOUR_LINKS, paper_grid(), mode='absolute', noise=1e-6, rotation=5e-4,
+                        rng=np.random.default_rng(4))
+    sw.meas[:, 0] += 20e-6 * np.sign(sw.dq[:, 0])
+    rep = identify(sw, param_set='extended')
+    assert not rep.adequacy.adequate
+    assert rep.adequacy.suggested_param_set is None
+    assert 'outside even the largest model' in rep.adequacy.text
 
 
 def test_chi2_unavailable_without_noise_level():
@@ -87,6 +116,7 @@ def test_chi2_unavailable_without_noise_level():
     rep = identify(sw)
     assert not rep.methods['nlr'].chi2.available
     assert 'not available' in rep.methods['nlr'].chi2.message
+    assert rep.adequacy is None and rep.to_dict()['adequacy'] is None
 
 
 def test_error_stats_definitions():

@@ -7,16 +7,17 @@ import sys
 
 import numpy as np
 import pytest
-from ident_helpers import SRC, paper_truth, sweep
+from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, scaled, sweep
 
-from fivebar_calibration.sweep_csv import write_sweep
+from fivebar_calibration.identification import DEFAULT_PARAM_SET
+from fivebar_calibration.study import simulate_sweep
+from fivebar_calibration.sweep_csv import make_meta, write_sweep
+from fivebar_interfaces_py import kinematics as kin
 
 
 def run(*args, cwd=None):
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([str(SRC), env.get('PYTHONPATH', '')])
     return subprocess.run([sys.executable, '-m', 'fivebar_calibration.identify_cli', *args],
-                          capture_output=True, text=True, env=env, cwd=cwd, timeout=120)
+                          capture_output=True, text=True, cwd=cwd, timeout=120)
 
 
 @pytest.fixture(scope='module')
@@ -34,12 +35,16 @@ def files(tmp_path_factory):
     nanf.write_text('\n'.join(lines) + '\n')
     nominal = d / 'nominal.yaml'
     nominal.write_text('fivebar_driver:\n  ros__parameters:\n'
-                       '    home_position: [0.7853981633974483, 2.356194490192345]\n'
-                       '    link_lengths: [0.025, 0.07, 0.1]\n')
+                       f'    home_position: {kin.NOMINAL.home.tolist()}\n'
+                       f'    link_lengths: {kin.NOMINAL.link_lengths.tolist()}\n')
     badyaml = d / 'bad.yaml'
     badyaml.write_text('home_position: [1, 2, 3]\n')
+    ext_set = d / 'ext_set.csv'
+    sw = sweep('displacement', noise=1e-5, seed=1, true=paper_truth(True))
+    sw.meta = make_meta('displacement', noise_sigma=sw.meta['noise_sigma'], param_set='extended')
+    write_sweep(ext_set, sw)
     return {'good': good, 'few': few, 'bad': bad, 'nan': nanf, 'nominal': nominal,
-            'badyaml': badyaml}
+            'badyaml': badyaml, 'ext_set': ext_set}
 
 
 def _one_error_line(proc, code=2):
@@ -116,16 +121,112 @@ def test_missing_input_and_help(tmp_path):
 
 
 def test_installed_entry_point(files):
-    # the console script colcon installs (lib/fivebar_calibration/identify), when built
+    # the console script colcon installs (lib/fivebar_calibration/identify)
     prefix = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
     exe = next((os.path.join(p, 'lib', 'fivebar_calibration', 'identify') for p in prefix
                 if os.path.exists(os.path.join(p, 'lib', 'fivebar_calibration', 'identify'))),
                None)
-    if exe is None:
-        pytest.skip('workspace not built')
+    assert exe is not None, 'identify not installed: colcon build, then source scripts/env.sh'
     p = subprocess.run([exe, '--input', str(files['good']), '--json'], capture_output=True,
                        text=True, timeout=120)
-    if 'No module named' in p.stderr:
-        pytest.skip('workspace built before the identification modules existed')
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)['success'] is True
+
+
+# -- one default parameter set, recorded in the file (issue 14 item 3) ----------------------------
+
+def test_default_param_set_is_the_registry_one(files):
+    d = json.loads(run('--input', str(files['good']), '--json').stdout)
+    assert d['param_set'] == DEFAULT_PARAM_SET == 'home+lengths'
+
+
+def test_the_file_param_set_line_is_used_unless_params_is_given(files):
+    assert '# param_set: extended' in files['ext_set'].read_text().splitlines()
+    d = json.loads(run('--input', str(files['ext_set']), '--json').stdout)
+    assert d['param_set'] == d['identified_set'] == 'extended'
+    assert set(d['ci95']) == {'theta10', 'theta20', 'e', 'l11', 'l12', 'l21', 'l22', 'rotation'}
+    d = json.loads(run('--input', str(files['ext_set']), '--json', '--params', 'home').stdout)
+    assert d['param_set'] == 'home' and set(d['ci95']) == {'theta10', 'theta20'}
+
+
+def test_an_unknown_param_set_in_the_file_is_a_bad_file(files, tmp_path):
+    bad = tmp_path / 'bad_set.csv'
+    bad.write_text(files['ext_set'].read_text().replace('# param_set: extended',
+                                                         '# param_set: everything'))
+    line = _one_error_line(run('--input', str(bad)))
+    assert "param_set 'everything'" in line and 'home+lengths' in line
+
+
+# -- the adequacy verdict phrased with this command's flag (issue 14 item 2) ----------------------
+
+@pytest.fixture(scope='module')
+def unmodelled(tmp_path_factory):
+    # four different links and a rotated frame: home+lengths leaves far more than the noise
+    path = tmp_path_factory.mktemp('adequacy') / 'four_links.csv'
+    write_sweep(path, simulate_sweep(FOUR_LINKS, paper_grid(), mode='absolute', noise=2e-6,
+                                     rotation=5e-4, rng=np.random.default_rng(1)))
+    return path
+
+
+def test_inadequate_model_warns_with_the_params_flag(unmodelled):
+    p = run('--input', str(unmodelled), '--params', 'home+lengths')
+    assert p.returncode == 0, p.stderr
+    warn = [w for w in p.stderr.splitlines() if 'inadequate' in w]
+    assert len(warn) == 1 and warn[0].startswith('identify: warning: ')
+    assert warn[0].endswith('try --params extended')
+    pj = run('--input', str(unmodelled), '--params', 'home+lengths', '--json')
+    d = json.loads(pj.stdout)
+    assert d['adequacy']['adequate'] is False
+    assert d['adequacy']['suggested_param_set'] == 'extended'
+    assert any(a.endswith('try --params extended') for a in d['advice'])
+    assert 'try --params extended' in pj.stderr
+    ok = run('--input', str(unmodelled), '--params', 'extended', '--json')
+    assert json.loads(ok.stdout)['advice'] == [] and 'inadequate' not in ok.stderr
+
+
+def test_refusal_advises_the_smaller_set_with_the_params_flag(files):
+    p = run('--input', str(files['few']), '--params', 'home+lengths')
+    assert p.returncode == 1
+    assert 'identify: warning: the points cannot identify home+lengths; try --params home' \
+        in p.stderr
+
+
+# -- unit and header mistakes: named, exit 2 (issue 14 item 7) ------------------------------------
+
+@pytest.fixture(scope='module')
+def clean():
+    return sweep('displacement', noise=1e-5, seed=3, true=paper_truth(True))
+
+
+@pytest.mark.parametrize('scale, text', [
+    (dict(meas=1e3), 'meas_x, meas_y are 996 x what the targets imply: mm instead of m?'),
+    (dict(meas=1e3, std=1e3), 'meas_x, meas_y are 996 x'),
+    (dict(targets=1e3, meas=1e3, std=1e3), 'target_x, target_y are implausible'),
+    (dict(dq=180 / np.pi), 'dq1, dq2 are 57.3 x what the targets imply: deg instead of rad?'),
+])
+def test_unit_mistakes_are_named_and_exit_2(clean, tmp_path, scale, text):
+    path = tmp_path / 'units.csv'
+    write_sweep(path, scaled(clean, **scale))
+    line = _one_error_line(run('--input', str(path)))
+    assert text in line
+    assert 'mm instead of m' in line or 'deg instead of rad' in line
+
+
+def test_all_columns_in_mm_name_the_unit(clean, tmp_path):
+    path = tmp_path / 'all_mm.csv'
+    write_sweep(path, scaled(clean, targets=1e3, meas=1e3, std=1e3))
+    line = _one_error_line(run('--input', str(path)))
+    assert 'mm instead of m' in line and 'unreachable' not in line
+
+
+def test_file_without_meta_lines_needs_the_mode_flag(files, tmp_path):
+    bare = tmp_path / 'bare.csv'
+    bare.write_text('\n'.join(k for k in files['good'].read_text().splitlines()
+                              if not k.startswith('#')) + '\n')
+    line = _one_error_line(run('--input', str(bare)))
+    assert line == (f'identify: error: {bare}: the file has no measurement mode (# mode: line); '
+                    'give --mode displacement or --mode absolute')
+    p = run('--input', str(bare), '--mode', 'displacement')
+    assert p.returncode == 0, p.stderr
+    assert "no nominal_* lines: the paper's nominal model is assumed" in p.stderr
+    assert 'before' in p.stdout and 'mode unknown' not in p.stdout

@@ -34,7 +34,9 @@ def test_home_point_and_exact_home_angles():
     c = k.home_point()
     assert np.allclose(c, HOME_POINT, atol=1e-7)
     q = k.inverse(c).values
-    assert np.max(np.abs(q - [np.pi / 4, 3 * np.pi / 4])) < 1e-14
+    # REFERENCE.md's nominal home, 45 / 135 deg, is what kinematics.NOMINAL holds
+    assert np.max(np.abs(q - np.radians([45.0, 135.0]))) < 1e-14
+    assert np.max(np.abs(q - k.NOMINAL.home)) < 1e-14
     assert np.allclose(np.degrees(k.inverse(HOME_POINT).values), [45.0, 135.0], atol=1e-4)
 
 
@@ -137,5 +139,5 @@ def test_vectorised_shapes():
     assert k.param_jacobian(inv.values).shape == (3, 4, 12, 2, 7)
     ik, dk = k.singularity_measures(inv.values, pts)
     assert ik.shape == dk.shape == (3, 4, 12)
-    single = k.forward(np.array([np.pi / 4, 3 * np.pi / 4]))
+    single = k.forward(k.NOMINAL.home)
     assert single.values.shape == (2,) and single.status.shape == ()

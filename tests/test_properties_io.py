@@ -14,8 +14,14 @@ from hypothesis import strategies as st
 
 from fivebar_calibration import persist
 from fivebar_calibration import settings as cal_settings
-from fivebar_calibration.sweep_csv import (Sweep, SweepFileError, make_meta, parse_sweep,
-                                          read_sweep, write_sweep)
+from fivebar_calibration.sweep_csv import (
+    Sweep,
+    SweepFileError,
+    make_meta,
+    parse_sweep,
+    read_sweep,
+    write_sweep,
+)
 from fivebar_driver import params
 from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import names
@@ -134,8 +140,8 @@ def test_a_file_cut_anywhere_reads_its_complete_rows_or_fails_cleanly(good_csv, 
 
 B = params.GeometryBounds()
 CURRENT = {
-    names.P_HOME_POSITION: list(params.NOMINAL_HOME),
-    names.P_LINK_LENGTHS: list(params.NOMINAL_LENGTHS),
+    names.P_HOME_POSITION: kin.NOMINAL.home.tolist(),
+    names.P_LINK_LENGTHS: kin.NOMINAL.link_lengths.tolist(),
     names.P_LINK_LENGTHS_EXTENDED: [],
     names.P_JOINT_LOWER: [-0.5, 1.14],
     names.P_JOINT_UPPER: [2.0, 3.64],

@@ -1,12 +1,10 @@
 """The Monte Carlo study: a small run of the core and of the CLI."""
 
 import json
-import os
 import subprocess
 import sys
 
 import numpy as np
-from ident_helpers import SRC
 
 from fivebar_calibration.study import CASES, run_study, simulate_sweep
 
@@ -50,18 +48,16 @@ def test_simulated_std_column():
 
 
 def test_cli_json_and_errors():
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([str(SRC), env.get('PYTHONPATH', '')])
     cmd = [sys.executable, '-m', 'fivebar_calibration.study_cli']
     p = subprocess.run(cmd + ['--trials', '2', '--cases', '0.001', '--json'],
-                       capture_output=True, text=True, env=env, timeout=120)
+                       capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert d['trials'] == 2 and len(d['rows']) == 2 * 2 * 2
     p = subprocess.run(cmd + ['--trials', '1', '--cases', '0.01'], capture_output=True,
-                       text=True, env=env, timeout=120)
+                       text=True, timeout=120)
     assert p.returncode == 0 and 'RMSE/CRB' in p.stdout
-    bad = subprocess.run(cmd + ['--cases', 'loud'], capture_output=True, text=True, env=env,
+    bad = subprocess.run(cmd + ['--cases', 'loud'], capture_output=True, text=True,
                          timeout=60)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
     assert 'Traceback' not in bad.stderr

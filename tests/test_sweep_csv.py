@@ -1,13 +1,23 @@
 """The sweep CSV: round trip, the row-by-row writer, and bad files -> SweepFileError only."""
 
+import re
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as hs
-from ident_helpers import FOUR_LINKS, paper_truth, sweep
+from ident_helpers import FOUR_LINKS, paper_truth, scaled, sweep
 
-from fivebar_calibration.sweep_csv import (COLUMNS, Sweep, SweepFileError, SweepWriter,
-                                           make_meta, parse_sweep, read_sweep, write_sweep)
+from fivebar_calibration.sweep_csv import (
+    COLUMNS,
+    Sweep,
+    SweepFileError,
+    SweepWriter,
+    make_meta,
+    parse_sweep,
+    read_sweep,
+    write_sweep,
+)
 
 
 def _text(sw: Sweep, tmp_path) -> str:
@@ -61,6 +71,50 @@ def test_writer_checks_rows(tmp_path):
             w.append(0, (0.0, 0.1), (0, 0), (0, 0), (0, 0), 0)
     with pytest.raises(ValueError, match='mode'):
         SweepWriter(tmp_path / 'x.csv', make_meta('relative'))
+
+
+def test_param_set_meta_line_round_trips(tmp_path):
+    sw = sweep('displacement', noise=1e-5)
+    sw.meta = make_meta('displacement', noise_sigma=1e-5, param_set='extended', plan='grid')
+    text = _text(sw, tmp_path)
+    assert '# param_set: extended' in text.splitlines()
+    assert parse_sweep(text).meta['param_set'] == 'extended'
+    assert 'param_set' not in make_meta('absolute')
+    assert 'param_set' not in parse_sweep(_text(sweep('absolute'), tmp_path)).meta
+
+
+@pytest.mark.parametrize('mode', ['displacement', 'absolute'])
+@pytest.mark.parametrize('scale, match', [
+    # the robot is 5 deg off its nominal home: the readings are not exactly 1000 x the targets
+    (dict(meas=1e3), r'meas_x, meas_y are (9\d\d|1\d\d\d) x what the targets imply: '
+                     r'mm instead of m\?'),
+    (dict(meas=1e6), r'meas_x, meas_y are implausible: median magnitude .* not in m\?'),
+    (dict(dq=180 / np.pi), r'dq1, dq2 are 57.3 x what the targets imply: deg instead of rad\?'),
+    (dict(targets=1e3, meas=1e3, std=1e3),
+     r'target_x, target_y are implausible: median magnitude .* mm instead of m\?'),
+    (dict(std=1e6), r'std_x, std_y are implausible'),
+])
+def test_unit_mistakes_are_named(tmp_path, mode, scale, match):
+    sw = sweep(mode, noise=1e-5, true=paper_truth(True))
+    with pytest.raises(SweepFileError) as exc:
+        parse_sweep(_text(scaled(sw, **scale), tmp_path), 'f.csv')
+    msg = str(exc.value)
+    assert msg.startswith('f.csv: ') and '\n' not in msg and msg.endswith('(the file is SI: m, '
+                                                                        'rad)')
+    assert re.search(match, msg), msg
+
+
+def test_mm_readings_without_a_mode_are_caught_by_their_magnitude(tmp_path):
+    sw = sweep('displacement', noise=1e-5)
+    sw.meta['mode'] = None
+    _one_line_error(_text(scaled(sw, meas=1e3), tmp_path), 'meas_x, meas_y are implausible')
+
+
+def test_right_units_pass_the_unit_checks(tmp_path):
+    for mode in ('displacement', 'absolute'):
+        for true in (paper_truth(False), paper_truth(True), FOUR_LINKS):
+            sw = sweep(mode, noise=1e-5, true=true, zero_dq=(0.01, -0.02))
+            assert parse_sweep(_text(sw, tmp_path)).n_points == 64
 
 
 def test_file_without_meta_reads_with_defaults(tmp_path):

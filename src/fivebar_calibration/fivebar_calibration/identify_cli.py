@@ -5,7 +5,12 @@
              [--solver gn|lm|trf] [--kfold K]
 
 Prints a table for people (mm, um, deg) or, with ``--json``, one JSON object (SI). Flags
-override the file's meta lines. ``--nominal`` reads a parameters YAML with ``home_position`` (rad)
+override the file's meta lines: ``--params`` defaults to the file's ``# param_set:`` line (the
+set the calibration node identified the sweep with), else to the registry's default;
+``--mode`` to its ``# mode:`` line (a file without one needs ``--mode``). Advice that names a
+flag (an inadequate model: ``try --params extended``; a set the points cannot identify: ``try
+--params home``) goes to stderr as ``identify: warning: ...`` lines and, with ``--json``, into
+the object's ``advice`` list. ``--nominal`` reads a parameters YAML with ``home_position`` (rad)
 and ``link_lengths`` (e, l1, l2, m), optionally ``link_lengths_extended`` (5 values), at the top
 level, under ``ros__parameters`` or under ``<node>: ros__parameters`` (the ``--params-file``
 format). Exit status: 0 identified, 1 refused or failed (the reason is printed), 2 bad flags or
@@ -18,15 +23,17 @@ import argparse
 import json
 import math
 import sys
-from typing import Sequence
+from collections.abc import Sequence
+from typing import NoReturn
 
 import numpy as np
-from fivebar_interfaces_py import kinematics as kin
 
-from .identification import facade
-from .identification import validation
+from fivebar_interfaces_py import kinematics as kin
+from fivebar_interfaces_py import measurement as meas_eq
+
 from .cli_args import split_args
-from .sweep_csv import SweepFileError, read_sweep
+from .identification import facade, methods, param_sets, validation
+from .sweep_csv import Sweep, SweepFileError, read_sweep
 
 PROG = 'identify'
 
@@ -36,7 +43,7 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, no usage dump
+    def error(self, message: str) -> NoReturn:  # one line, no usage dump
         raise UsageError(message)
 
 
@@ -44,12 +51,14 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description='Identify the five-bar home offsets (and link lengths) '
                                        'from a recorded sweep CSV.')
     p.add_argument('--input', '-i', required=True, metavar='CSV', help='sweep CSV file')
-    p.add_argument('--method', choices=facade.METHODS, default='nlr',
-                   help="nlr: nonlinear regression; iterative: the paper's E_G iteration "
-                        '(home only); both (default: nlr)')
-    p.add_argument('--params', choices=facade.PARAM_SETS, default='home',
-                   help='free parameters of the regression (default: home)')
-    p.add_argument('--mode', choices=('displacement', 'absolute'),
+    p.add_argument('--method', choices=methods.METHODS, default=methods.DEFAULT_METHOD,
+                   help=f'{methods.help_text()} (default: {methods.DEFAULT_METHOD})')
+    p.add_argument('--params', choices=param_sets.NAMES,
+                   help='free parameters of the regression: '
+                        + '; '.join(f'{s.name}: {s.description}'
+                                    for s in param_sets.PARAM_SETS.values())
+                        + f" (default: the file's param_set line, else {param_sets.DEFAULT})")
+    p.add_argument('--mode', choices=meas_eq.MODES,
                    help="measurement model (default: the file's mode line)")
     p.add_argument('--nominal', metavar='YAML',
                    help='parameters YAML of the model the controller used for the sweep (the '
@@ -129,14 +138,14 @@ def load_nominal(path: str) -> kin.FiveBarParams:
 # ----------------------------------------------------------------------------- human output
 
 def _fmt_param(name: str, value: float, half: float | None, std: float | None) -> str:
-    if name in ('theta10', 'theta20', 'rotation'):
+    if param_sets.PARAMETERS[name].unit == 'rad':
         v = f'{value:.6f} rad ({math.degrees(value):.4f} deg)'
         h = '' if half is None else f'+- {half:.3g} rad ({math.degrees(half) * 3600:.3g} arcsec)'
+        s = '' if std is None else f'{std:.3g} rad'
     else:
         v = f'{value * 1e3:.5f} mm'
         h = '' if half is None else f'+- {half * 1e6:.3g} um'
-    s = '' if std is None else (f'{std:.3g} rad' if name in ('theta10', 'theta20', 'rotation')
-                                else f'{std * 1e6:.3g} um')
+        s = '' if std is None else f'{std * 1e6:.3g} um'
     return f'  {name:9s} {v:34s} {h:34s} {s}'
 
 
@@ -148,8 +157,8 @@ def _stats_line(label: str, st: dict) -> str:
 
 
 def human(rep: facade.IdentificationReport, path: str, kf=None) -> str:
-    out = [f'{PROG}: {path}: {rep.n_points} points, {rep.mode or "mode unknown"} mode, '
-           f'weighting {rep.weighting or "-"}',
+    out = [f'{PROG}: {path}: {rep.n_points} points, {rep.mode} mode, parameters '
+           f'{rep.param_set}, weighting {rep.weighting or "-"}',
            f'nominal home {rep.nominal.theta10:.6f}, {rep.nominal.theta20:.6f} rad; '
            f'lengths e, l1, l2 = {", ".join(f"{v * 1e3:.4f}" for v in rep.nominal.link_lengths)}'
            ' mm']
@@ -201,28 +210,63 @@ def human(rep: facade.IdentificationReport, path: str, kf=None) -> str:
     return '\n'.join(out)
 
 
+def advice(rep: facade.IdentificationReport) -> list[str]:
+    """The library's suggestions, phrased with this command's flags."""
+    out = []
+    ad = rep.adequacy
+    if ad is not None and not ad.adequate:
+        out.append(ad.text + (f'; try --params {ad.suggested_param_set}'
+                              if ad.suggested_param_set else ''))
+    info = rep.identifiability
+    if not rep.success and info is not None and info.suggested_param_set:
+        out.append(f'the points cannot identify {rep.param_set}; try --params '
+                   f'{info.suggested_param_set}')
+    return out
+
+
+def _resolve(args, sweep: Sweep, nominal: kin.FiveBarParams | None) -> tuple[str, str]:
+    """(mode, param_set) from the flags, else the file; UsageError for what the file lacks."""
+    mode = args.mode or sweep.mode
+    if mode is None:
+        raise UsageError(f'{args.input}: the file has no measurement mode (# mode: line); give '
+                         '--mode displacement or --mode absolute')
+    pset = args.params or sweep.meta.get('param_set') or param_sets.DEFAULT
+    if pset not in param_sets.PARAM_SETS:
+        raise UsageError(f'{args.input}: param_set {pset!r} in the file is not one of '
+                         f'{", ".join(param_sets.NAMES)} (give --params)')
+    if nominal is None and sweep.meta.get('nominal_source') == 'default':
+        _warn(f"{args.input} has no nominal_* lines: the paper's nominal model is assumed "
+              '(give --nominal if the controller used another)')
+    return mode, pset
+
+
+def _warn(text: str) -> None:
+    print(f'{PROG}: warning: {text}', file=sys.stderr)
+
+
+def _run(args):
+    if args.kfold is not None and args.kfold < 2:
+        raise UsageError('--kfold must be at least 2')
+    nominal = load_nominal(args.nominal) if args.nominal else None
+    sweep = read_sweep(args.input)
+    if sweep.meta.get('torn_row'):
+        _warn(f'{args.input}: {sweep.meta["torn_row"]}')
+    mode, pset = _resolve(args, sweep, nominal)
+    if args.kfold is not None and args.kfold > sweep.n_points:
+        raise UsageError(f'--kfold {args.kfold} exceeds the {sweep.n_points} points')
+    kwargs = dict(method=args.method, param_set=pset, mode=mode, nominal=nominal,
+                  robust=args.robust, weighted=not args.unweighted, solver=args.solver)
+    rep = facade.identify(sweep, **kwargs)
+    kf = validation.kfold(sweep, k=args.kfold, **kwargs) if args.kfold and rep.success else None
+    return rep, kf
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     # ROS arguments (ros2 run passes --ros-args ...) are not ours
     args_list, _ = split_args(sys.argv[1:] if argv is None else argv)
     try:
         args = _parser().parse_args(args_list)
-        if args.kfold is not None and args.kfold < 2:
-            raise UsageError('--kfold must be at least 2')
-        nominal = load_nominal(args.nominal) if args.nominal else None
-        sweep = read_sweep(args.input)
-        if sweep.meta.get('torn_row'):
-            print(f'{PROG}: warning: {args.input}: {sweep.meta["torn_row"]}', file=sys.stderr)
-        rep = facade.identify(sweep, method=args.method, param_set=args.params, mode=args.mode,
-                              nominal=nominal, robust=args.robust,
-                              weighted=not args.unweighted, solver=args.solver)
-        kf = None
-        if args.kfold and rep.success:
-            if args.kfold > sweep.n_points:
-                raise UsageError(f'--kfold {args.kfold} exceeds the {sweep.n_points} points')
-            kf = validation.kfold(sweep, k=args.kfold, method=args.method,
-                                  param_set=args.params, mode=args.mode, nominal=nominal,
-                                  robust=args.robust, weighted=not args.unweighted,
-                                  solver=args.solver)
+        rep, kf = _run(args)
     except (UsageError, SweepFileError) as exc:
         print(f'{PROG}: error: {exc}', file=sys.stderr)
         return 2
@@ -232,9 +276,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'{PROG}: error: unexpected {type(exc).__name__}: {exc}'.splitlines()[0],
               file=sys.stderr)
         return 2
+    lines = advice(rep)
+    for line in lines:
+        _warn(line)
     if args.json:
         d = rep.to_dict()
         d['input'] = args.input
+        d['advice'] = lines
         if kf is not None:
             d['validation'] = kf.to_dict()
         print(json.dumps(d, allow_nan=False))

@@ -27,8 +27,10 @@ import json
 import os
 import subprocess
 import tempfile
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from types import ModuleType
+from typing import Any
 
 import yaml
 
@@ -200,6 +202,7 @@ def write_json(path: Path, data: Mapping[str, Any]) -> Path:
 
 def to_jsonable(value: Any) -> Any:
     """numpy arrays and scalars, tuples and Paths made JSON-friendly (NaN becomes null)."""
+    np: ModuleType | None
     try:
         import numpy as np
     except ImportError:  # pragma: no cover - numpy is a dependency

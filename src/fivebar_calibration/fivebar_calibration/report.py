@@ -2,67 +2,45 @@
 
 Pure Python/numpy (no rclpy). Everything here reads the result dictionary the calibration node
 publishes on ``~/result`` and writes to report.json (SI: m, rad, m^2); only the text shows mm,
-mm^2 and µm. Also the position-error statistics the node computes itself (verification points)
-and the reading errors behind the plots.
+mm^2 and µm, with each parameter's display taken from the registry
+(``identification.param_sets``). Also the position-error statistics the node computes itself
+(verification points, ``error_stats``) and the prediction errors behind the plots
+(``prediction_errors``: model minus measured reading).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from fivebar_interfaces_py import kinematics, measurement
+from fivebar_calibration.identification import param_sets
+from fivebar_calibration.identification.model_fit import predicted_readings
+from fivebar_calibration.identification.statistics import error_stats
+from fivebar_interfaces_py import measurement
 from fivebar_interfaces_py.kinematics import FiveBarParams
+
+__all__ = ['error_stats', 'markdown', 'measured_positions', 'parameter_rows',
+           'predicted_readings', 'prediction_errors', 'table_rows', 'table_text',
+           'verification_lines']
 
 MM = 1e3
 UM = 1e6
 
-#: Display of identified parameters: name -> (label, scale, unit).
-PARAM_DISPLAY = {
-    'theta10': ('theta10', 1.0, 'rad'),
-    'theta20': ('theta20', 1.0, 'rad'),
-    'e': ('e', MM, 'mm'),
-    'l1': ('l1', MM, 'mm'),
-    'l2': ('l2', MM, 'mm'),
-    'l11': ('l11', MM, 'mm'),
-    'l12': ('l12', MM, 'mm'),
-    'l21': ('l21', MM, 'mm'),
-    'l22': ('l22', MM, 'mm'),
-    'rotation': ('rotation', 1.0, 'rad'),
-    'frame_rotation': ('rotation', 1.0, 'rad'),
-}
 
+def prediction_errors(dq: np.ndarray, meas: np.ndarray, params: FiveBarParams, mode: str,
+                      zero_dq: Sequence[float] | np.ndarray = (0.0, 0.0),
+                      rotation: float = 0.0) -> np.ndarray:
+    """Error vectors (N, 2) m: model prediction minus measured reading (believed - measured).
 
-def error_stats(errors: Sequence[float] | np.ndarray) -> dict[str, float]:
-    """mean, max, variance (n-1, as MATLAB's var and Table III), rms of error norms (m, m^2)."""
-    e = np.asarray(errors, dtype=float).reshape(-1)
-    if e.size == 0:
-        return {'mean': math.nan, 'max': math.nan, 'variance': math.nan, 'rms': math.nan, 'n': 0}
-    return {
-        'mean': float(np.mean(e)), 'max': float(np.max(e)),
-        'variance': float(np.var(e, ddof=1)) if e.size > 1 else 0.0,
-        'rms': float(np.sqrt(np.mean(e * e))), 'n': int(e.size),
-    }
-
-
-def predicted_readings(dq: np.ndarray, params: FiveBarParams, mode: str,
-                       zero_dq: Sequence[float] = (0.0, 0.0), rotation: float = 0.0) -> np.ndarray:
-    """Readings (N, 2) m the model expects at joint increments dq (N, 2) from the home index."""
-    dq = np.atleast_2d(np.asarray(dq, dtype=float))
-    c = kinematics.forward(params.home[None, :] + dq, params).values
-    zero = kinematics.forward(params.home + np.asarray(zero_dq, dtype=float), params).values
-    return measurement.to_measurement_frame(c, mode, zero, rotation)
-
-
-def reading_errors(dq: np.ndarray, meas: np.ndarray, params: FiveBarParams, mode: str,
-                   zero_dq: Sequence[float] = (0.0, 0.0), rotation: float = 0.0) -> np.ndarray:
-    """Error vectors (N, 2) m: model prediction minus measured reading."""
+    The opposite sign of ``identification.reading_residuals`` (measured - model).
+    """
     return predicted_readings(dq, params, mode, zero_dq, rotation) - np.atleast_2d(meas)
 
 
-def measured_positions(meas: np.ndarray, mode: str, zero_point: Sequence[float],
+def measured_positions(meas: np.ndarray, mode: str, zero_point: Sequence[float] | np.ndarray,
                        rotation: float = 0.0) -> np.ndarray:
     """Base-frame positions (N, 2) m from readings: P = P_zero + R m (displacement), R m."""
     m = np.atleast_2d(np.asarray(meas, dtype=float))
@@ -108,8 +86,8 @@ def table_rows(result: Mapping[str, Any]) -> list[list[str]]:
         return rows
     # method 'both': a row per method, as the paper's Table III; the adopted one is marked
     for name, m in methods.items():
-        free = list(m.get('free_parameters') or [])
-        pset = 'home' if free == ['theta10', 'theta20'] else result.get('param_set', '?')
+        pset = (param_sets.named(m.get('free_parameters') or ())
+                or result.get('param_set', '?'))
         adopted = ', adopted' if name == ident.get('preferred_method') else ''
         rows.append(_stats_row(f'after ({name}, {pset}{adopted})', m.get('home_position'),
                                m.get('after')))
@@ -135,11 +113,12 @@ def parameter_rows(result: Mapping[str, Any]) -> list[list[str]]:
         values.update(zip(('e', 'l1', 'l2'), lengths, strict=False))
     rows = [['parameter', 'value', '95 % interval', 'unit']]
     for name, value in values.items():
-        label, scale, unit = PARAM_DISPLAY.get(name, (name, 1.0, ''))
+        par = param_sets.PARAMETERS.get(name)
+        scale, unit = (par.scale, par.shown) if par else (1.0, '')
         interval = ci.get(name)
         text = ('[' + ', '.join(_f(v, scale, 6) for v in interval) + ']'
                 if interval is not None and len(interval) == 2 else '-')
-        rows.append([label, _f(value, scale, 6), text, unit])
+        rows.append([name, _f(value, scale, 6), text, unit])
     return rows
 
 
@@ -199,7 +178,8 @@ def markdown(result: Mapping[str, Any], plots: Mapping[str, str] | None = None) 
     """report.md: the same content with provenance and the plots."""
     prov = result.get('provenance') or {}
     out = ['# fivebar calibration report', '']
-    out.append(f'- result: **{"success" if result.get("success") else "failed"}** — '
+    ended = result.get('state') or ('success' if result.get('success') else 'failed')
+    out.append(f'- result: **{ended}** — '
                f'{result.get("message", "")}')
     for key in ('driver', 'interferometer', 'plan', 'points', 'mode', 'method', 'param_set'):
         if key in result:

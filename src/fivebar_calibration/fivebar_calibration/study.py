@@ -23,18 +23,20 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
+
 from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import measurement as meas_eq
 
 from .identification import facade
+from .identification import methods as mth
 from .identification import model_fit as mf
+from .identification import param_sets as ps
 from .sweep_csv import Sweep, make_meta
 
-PAPER_NOMINAL = kin.NOMINAL
 PAPER_TRUE_HOME = (math.radians(40.0), math.radians(140.0))
 PAPER_DL = (-0.03e-3, 0.03e-3, -0.03e-3)
 #: Study cases: id -> (sigma per axis, m; with dL).
@@ -43,21 +45,21 @@ CASES = {
     '0+dL': (0.0, True), '0.01+dL': (0.01e-3, True), '0.001+dL': (0.001e-3, True),
 }
 MODES = meas_eq.MODES
-METHODS = ('iterative', 'nlr')
+METHODS = mth.SINGLE
 
 
 def paper_truth(with_dl: bool) -> kin.FiveBarParams:
-    lengths = PAPER_NOMINAL.link_lengths + (np.array(PAPER_DL) if with_dl else 0.0)
+    lengths = kin.NOMINAL.link_lengths + (np.array(PAPER_DL) if with_dl else 0.0)
     return kin.FiveBarParams.from_lengths(PAPER_TRUE_HOME, lengths)
 
 
 def paper_grid(n: int = 8, half_width: float = 0.025) -> np.ndarray:
-    return kin.grid(n, half_width, kin.home_point(PAPER_NOMINAL))
+    return kin.grid(n, half_width, kin.home_point(kin.NOMINAL))
 
 
 def simulate_sweep(
     true: kin.FiveBarParams, targets: np.ndarray, *, mode: str,
-    nominal: kin.FiveBarParams = PAPER_NOMINAL, noise: float | Sequence[float] = 0.0,
+    nominal: kin.FiveBarParams = kin.NOMINAL, noise: float | Sequence[float] = 0.0,
     rng: np.random.Generator | None = None, rotation: float = 0.0,
     zero_dq: Sequence[float] = (0.0, 0.0), n_samples: int = 1, dq_quantum: float = 0.0,
 ) -> Sweep:
@@ -118,12 +120,12 @@ class StudyResult:
     failures: dict[str, str] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        return facade._jsonable({
+        return facade.jsonable({
             'trials': self.trials, 'seed': self.seed, 'seconds': self.seconds,
             'conditions': {'grid': '8 x 8, +-25 mm around the nominal home point',
                            'true_home': PAPER_TRUE_HOME, 'dL': PAPER_DL,
-                           'nominal_home': PAPER_NOMINAL.home,
-                           'nominal_link_lengths': PAPER_NOMINAL.link_lengths},
+                           'nominal_home': kin.NOMINAL.home,
+                           'nominal_link_lengths': kin.NOMINAL.link_lengths},
             'rows': [r.__dict__ for r in self.rows], 'failures': self.failures,
         })
 
@@ -137,10 +139,11 @@ def crb(true: kin.FiveBarParams, sweep: Sweep, mode: str, free: str | Sequence[s
     return sigma * np.sqrt(np.diag(np.linalg.inv(j.T @ j)))
 
 
-def _truth_vector(true: kin.FiveBarParams, names: Sequence[str], rotation: float = 0.0):
-    prob_names = mf.free_names(names)
-    full = dict(zip(mf.FULL_NAMES, np.append(true.vector(), rotation)))
-    return np.array([np.mean([full[s] for s in mf.FREE_TO_FULL[n]]) for n in prob_names])
+def truth_vector(true: kin.FiveBarParams, names: Sequence[str],
+                 rotation: float = 0.0) -> np.ndarray:
+    """The true values of free parameters ``names`` (a tied pair: the mean of its links)."""
+    full = dict(zip(ps.FULL_NAMES, np.append(true.vector(), rotation), strict=True))
+    return np.array([np.mean([full[s] for s in ps.PARAMETERS[n].slots]) for n in names])
 
 
 def run_study(
@@ -158,60 +161,68 @@ def run_study(
     for m in methods:
         if m not in METHODS:
             raise ValueError(f'method must be one of {", ".join(METHODS)}, got {m!r}')
-    for ps in param_sets:
-        mf.free_names(ps)
+    for name in param_sets:
+        ps.get(name)
     if trials < 1:
         raise ValueError('trials must be at least 1')
     t0 = time.perf_counter()
     targets = paper_grid(grid_n, half_width)
-    configs = [(m, ps) for m in methods for ps in (('home',) if m == 'iterative' else param_sets)]
+    configs = [(m, pset) for m in methods
+               for pset in ((mth.ITERATIVE_SET,) if m == 'iterative' else param_sets)]
     configs = list(dict.fromkeys(configs))
     rows: list[StudyRow] = []
     failures: dict[str, str] = {}
     for ci, case in enumerate(cases):
-        sigma, with_dl = CASES[case]
-        true = paper_truth(with_dl)
         for mi, mode in enumerate(modes):
             rng = np.random.default_rng([seed, ci, mi])
-            est = {c: [] for c in configs}
-            covered = {c: [] for c in configs}
-            refused = {c: 0 for c in configs}
-            sweep0 = None
-            for _ in range(trials):
-                sweep = simulate_sweep(true, targets, mode=mode, noise=sigma, rng=rng)
-                if sweep0 is None:
-                    sweep0 = sweep
-                for method, ps in configs:
-                    rep = facade.identify(sweep, method=method, param_set=ps)
-                    key = (method, ps)
-                    res = rep.methods.get(method)
-                    if res is None or not res.success:
-                        failures.setdefault(f'{case}/{mode}/{method}/{ps}', rep.message)
-                        continue
-                    # the method's own estimate counts even where identify refuses to adopt
-                    # it (e.g. the iterative method's interval is too wide): that is the
-                    # accuracy the study measures; the refusals are counted apart
-                    refused[key] += not rep.success
-                    x = np.array([res.estimates[n] for n in res.names])
-                    est[key].append(x)
-                    truth = _truth_vector(true, res.names)
-                    ci95 = np.array([res.ci95.get(n, (np.nan, np.nan)) for n in res.names])
-                    covered[key].append((ci95[:, 0] <= truth) & (truth <= ci95[:, 1]))
-            for method, ps in configs:
-                names = mf.free_names(ps)
-                truth = _truth_vector(true, names)
-                bound = (crb(true, sweep0, mode, names, sigma) if sigma > 0
-                         else np.zeros(len(names)))
-                e = np.array(est[(method, ps)]).reshape(-1, len(names))
-                cov = np.array(covered[(method, ps)]).reshape(-1, len(names))
-                n_ok = e.shape[0]
-                for j, name in enumerate(names):
-                    err = e[:, j] - truth[j] if n_ok else np.array([np.nan])
-                    rmse = float(np.sqrt(np.mean(err ** 2)))
-                    rows.append(StudyRow(
-                        case, mode, method, ps, name, float(truth[j]),
-                        float(np.mean(e[:, j])) if n_ok else float('nan'), rmse,
-                        float(bound[j]), rmse / bound[j] if sigma > 0 and n_ok else None,
-                        float(np.mean(cov[:, j])) if sigma > 0 and n_ok else None,
-                        n_ok, trials, float(np.max(np.abs(err))), refused[(method, ps)]))
+            rows += _run_case(case, mode, configs, targets, trials, rng, failures)
     return StudyResult(rows, trials, seed, time.perf_counter() - t0, failures)
+
+
+def _run_case(case: str, mode: str, configs: list[tuple[str, str]], targets: np.ndarray,
+              trials: int, rng: np.random.Generator, failures: dict[str, str]) -> list[StudyRow]:
+    """The rows of one case and measurement model: ``trials`` sweeps, every config on each."""
+    sigma, with_dl = CASES[case]
+    true = paper_truth(with_dl)
+    est: dict[tuple[str, str], list[np.ndarray]] = {c: [] for c in configs}
+    covered: dict[tuple[str, str], list[np.ndarray]] = {c: [] for c in configs}
+    refused = {c: 0 for c in configs}
+    sweep0 = None
+    for _ in range(trials):
+        sweep = simulate_sweep(true, targets, mode=mode, noise=sigma, rng=rng)
+        if sweep0 is None:
+            sweep0 = sweep
+        for method, pset in configs:
+            rep = facade.identify(sweep, method=method, param_set=pset)
+            res = rep.methods.get(method)
+            if res is None or not res.success:
+                failures.setdefault(f'{case}/{mode}/{method}/{pset}', rep.message)
+                continue
+            # the method's own estimate counts even where identify refuses to adopt it (e.g.
+            # the iterative method's interval is too wide): that is the accuracy the study
+            # measures; the refusals are counted apart
+            refused[(method, pset)] += not rep.success
+            x = np.array([res.estimates[n] for n in res.names])
+            est[(method, pset)].append(x)
+            truth = truth_vector(true, res.names)
+            ci95 = np.array([res.ci95.get(n, (np.nan, np.nan)) for n in res.names])
+            covered[(method, pset)].append((ci95[:, 0] <= truth) & (truth <= ci95[:, 1]))
+    assert sweep0 is not None   # trials >= 1 (run_study checks it)
+    rows = []
+    for method, pset in configs:
+        names = ps.get(pset).free
+        truth = truth_vector(true, names)
+        bound = crb(true, sweep0, mode, names, sigma) if sigma > 0 else np.zeros(len(names))
+        e = np.array(est[(method, pset)]).reshape(-1, len(names))
+        cov = np.array(covered[(method, pset)]).reshape(-1, len(names))
+        n_ok = e.shape[0]
+        for j, name in enumerate(names):
+            err = e[:, j] - truth[j] if n_ok else np.array([np.nan])
+            rmse = float(np.sqrt(np.mean(err ** 2)))
+            rows.append(StudyRow(
+                case, mode, method, pset, name, float(truth[j]),
+                float(np.mean(e[:, j])) if n_ok else float('nan'), rmse,
+                float(bound[j]), rmse / bound[j] if sigma > 0 and n_ok else None,
+                float(np.mean(cov[:, j])) if sigma > 0 and n_ok else None,
+                n_ok, trials, float(np.max(np.abs(err))), refused[(method, pset)]))
+    return rows

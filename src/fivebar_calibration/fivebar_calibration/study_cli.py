@@ -16,10 +16,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import Sequence
+from collections.abc import Sequence
+from typing import NoReturn
 
 from . import study
 from .cli_args import split_args
+from .identification import param_sets
 
 PROG = 'study'
 
@@ -29,7 +31,7 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:
+    def error(self, message: str) -> NoReturn:
         raise UsageError(message)
 
 
@@ -44,9 +46,10 @@ def _parser() -> argparse.ArgumentParser:
                    metavar='MODE', help='displacement and/or absolute (default: both)')
     p.add_argument('--methods', nargs='+', choices=study.METHODS, default=list(study.METHODS),
                    metavar='METHOD', help='iterative and/or nlr (default: both)')
-    p.add_argument('--params', nargs='+', choices=('home', 'home+lengths', 'extended'),
-                   default=['home'], metavar='SET',
-                   help="free sets of the regression (default: home, as the paper's tables)")
+    p.add_argument('--params', nargs='+', choices=param_sets.NAMES, default=['home'],
+                   metavar='SET', help='free sets of the regression: '
+                                       f'{", ".join(param_sets.NAMES)} (default: home, as the '
+                                       "paper's tables)")
     p.add_argument('--json', action='store_true', help='print one JSON object (SI units)')
     return p
 
@@ -54,15 +57,13 @@ def _parser() -> argparse.ArgumentParser:
 def _value(name: str, v: float | None, digits: int = 6) -> str:
     if v is None or v != v:
         return '-'
-    if name in ('theta10', 'theta20', 'rotation'):
-        return f'{v:.{digits}f}'
-    return f'{v * 1e3:.{digits}f}'
+    return f'{v * param_sets.PARAMETERS[name].scale:.{digits}f}'
 
 
 def _small(name: str, v: float | None) -> str:
     if v is None or v != v:
         return '-'
-    return f'{v:.3g}' if name in ('theta10', 'theta20', 'rotation') else f'{v * 1e3:.3g}'
+    return f'{v * param_sets.PARAMETERS[name].scale:.3g}'
 
 
 def table(res: study.StudyResult) -> str:

@@ -9,17 +9,19 @@ std / sqrt(n_samples)).
 
 Meta keys: ``fivebar_sweep: 1``, ``mode: displacement|absolute``, ``nominal_home_position: a, b``
 (rad), ``nominal_link_lengths: e, l1, l2`` (m), ``zero_dq: a, b`` (rad, default 0, 0 = home),
-optional ``noise_sigma`` (m per sample, one or two values), ``created``, ``rig``; this module also
-reads an optional ``nominal_link_lengths_extended: e, l11, l12, l21, l22`` (m). Other keys are
-kept as strings. Missing nominal values default to the paper's nominal model (meta
-``nominal_source: default``); a missing mode stays None (``identify`` then needs ``--mode``).
+optional ``noise_sigma`` (m per sample, one or two values), ``param_set`` (the parameter set the
+sweep was identified with), ``created``, ``rig``; this module also reads an optional
+``nominal_link_lengths_extended: e, l11, l12, l21, l22`` (m). Other keys are kept as strings.
+Missing nominal values default to the paper's nominal model (meta ``nominal_source:
+default``); a missing mode stays None (``identify`` then needs ``--mode``).
 
 * ``SweepWriter(path, meta)``: writes the meta and header at once, then ``append(index,
   target_xy, dq, meas_xy, std_xy, n_samples)`` writes one row, flushes and fsyncs it, so a crash
   loses at most the row being written.
 * ``read_sweep(path)`` / ``parse_sweep(text)``: a ``Sweep``, or ``SweepFileError`` (a ValueError)
   with a one-line message for any bad file: unreadable, bad meta, missing columns, malformed or
-  non-finite values, too few points, duplicated or unreachable points. Nothing else escapes.
+  non-finite values, too few points, duplicated or unreachable points, and columns in the wrong
+  unit (mm instead of m, deg instead of rad: named as such). Nothing else escapes.
 
 A file the writer was interrupted in (a crash, a power cut while it was appending) ends without
 a newline: its last row is incomplete, whether it happens to parse or not (a number cut short
@@ -33,11 +35,12 @@ import datetime as _dt
 import math
 import os
 import re
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import numpy as np
+
 from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import measurement as meas_eq
 
@@ -50,6 +53,12 @@ MIN_POINTS = 3
 DUPLICATE_TOL = 1e-9
 #: Link lengths above this (m) are taken for a unit mistake (mm written as m).
 MAX_LENGTH = 10.0
+#: Unit mistakes the reader names: (factor, text). A column is taken for one when it is within
+#: a factor UNIT_TOLERANCE of this factor times what the other columns imply (a right file
+#: sits near 1: the robot's own errors are a few per cent of its motions).
+MM_FOR_M = (1e3, 'mm instead of m')
+DEG_FOR_RAD = (180.0 / math.pi, 'deg instead of rad')
+UNIT_TOLERANCE = 2.0
 _META_LINE = re.compile(r'^#\s*([A-Za-z_][A-Za-z0-9_]*)\s*:\s*(.*?)\s*$')
 
 
@@ -111,7 +120,7 @@ class Sweep:
     def zero_dq(self) -> np.ndarray:
         return self.meta['zero_dq']
 
-    def subset(self, rows: Sequence[int] | np.ndarray) -> 'Sweep':
+    def subset(self, rows: Sequence[int] | np.ndarray) -> Sweep:
         rows = np.asarray(rows)
         return Sweep(self.targets[rows], self.dq[rows], self.meas[rows], self.std[rows],
                      self.n_samples[rows], self.index[rows], dict(self.meta))
@@ -135,11 +144,18 @@ class Sweep:
 
 
 def make_meta(mode: str | None, nominal: kin.FiveBarParams = kin.NOMINAL,
-              zero_dq: Sequence[float] = (0.0, 0.0), noise_sigma=None, **extra) -> dict:
-    """A meta dict for ``SweepWriter`` / ``write_sweep`` (extra keys are written as strings)."""
+              zero_dq: Sequence[float] = (0.0, 0.0), noise_sigma=None, *,
+              param_set: str | None = None, **extra) -> dict:
+    """A meta dict for ``SweepWriter`` / ``write_sweep`` (extra keys are written as strings).
+
+    ``param_set``: the parameter set the sweep is identified with (``# param_set:`` line),
+    which ``identify`` then uses unless told otherwise.
+    """
     meta = {'mode': mode, 'nominal': nominal, 'zero_dq': np.asarray(zero_dq, dtype=float)}
     if noise_sigma is not None:
         meta['noise_sigma'] = noise_sigma
+    if param_set is not None:
+        meta['param_set'] = param_set
     meta.update(extra)
     return meta
 
@@ -225,7 +241,7 @@ class SweepWriter:
         if not self._file.closed:
             self._file.close()
 
-    def __enter__(self) -> 'SweepWriter':
+    def __enter__(self) -> SweepWriter:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -317,44 +333,35 @@ def _nominal(meta: dict, name: str) -> kin.FiveBarParams:
     return p
 
 
-def parse_sweep(text: str, name: str = '<sweep>') -> Sweep:
-    """Parse the text of a sweep file (see read_sweep)."""
-    if not isinstance(text, str):
-        raise SweepFileError(f'{name}: not text')
-    lines = text.splitlines()
+def _read_head(lines: list[str], name: str) -> tuple[dict, list[str], int]:
+    """(meta, header columns, header line number) of a sweep file's lines."""
     meta: dict = {}
-    lineno = 0
-    header = None
     for lineno, line in enumerate(lines, 1):
         s = line.strip()
-        if not s:
+        if not s or s == '#':
             continue
-        if s.startswith('#'):
-            if header is not None:
-                continue        # a comment among the rows carries no meta
-            if s == '#':
-                continue
-            m = _META_LINE.match(s)
-            if not m:
-                raise SweepFileError(f'{name}:{lineno}: meta lines must read "# key: value"')
-            key, value = m.group(1), m.group(2)
-            if key in meta:
-                raise SweepFileError(f'{name}:{lineno}: meta key {key} given twice')
-            _parse_meta(key, value, meta, f'{name}:{lineno}')
-            continue
-        if header is None:
+        if not s.startswith('#'):
             header = [c.strip() for c in s.split(',')]
-            header_line = lineno
-            break
-    if header is None:
-        raise SweepFileError(f'{name}: no header line ({",".join(COLUMNS)})')
-    if len(set(header)) != len(header):
-        raise SweepFileError(f'{name}:{header_line}: duplicate column names in the header')
-    missing = [c for c in COLUMNS if c not in header]
-    if missing:
-        raise SweepFileError(f'{name}:{header_line}: missing column(s) {", ".join(missing)}')
+            if len(set(header)) != len(header):
+                raise SweepFileError(f'{name}:{lineno}: duplicate column names in the header')
+            missing = [c for c in COLUMNS if c not in header]
+            if missing:
+                raise SweepFileError(f'{name}:{lineno}: missing column(s) {", ".join(missing)}')
+            return meta, header, lineno
+        m = _META_LINE.match(s)
+        if not m:
+            raise SweepFileError(f'{name}:{lineno}: meta lines must read "# key: value"')
+        key, value = m.group(1), m.group(2)
+        if key in meta:
+            raise SweepFileError(f'{name}:{lineno}: meta key {key} given twice')
+        _parse_meta(key, value, meta, f'{name}:{lineno}')
+    raise SweepFileError(f'{name}: no header line ({",".join(COLUMNS)})')
+
+
+def _read_rows(text: str, lines: list[str], header: list[str], header_line: int, meta: dict,
+               name: str) -> tuple[list[list[float]], list[int]]:
+    """The data rows (COLUMNS order) and their line numbers; a torn last row is dropped."""
     pos = [header.index(c) for c in COLUMNS]
-    width = len(header)
     rows, linenos = [], []
     # the writer ends every row with a newline: a last line without one is a torn write
     torn = 'fivebar_sweep' in meta and not text.endswith(('\n', '\r')) and \
@@ -362,28 +369,32 @@ def parse_sweep(text: str, name: str = '<sweep>') -> Sweep:
     for lineno in range(header_line + 1, len(lines) + 1):
         s = lines[lineno - 1].strip()
         if not s or s.startswith('#'):
-            continue
+            continue        # a comment among the rows carries no meta
         if torn and lineno == len(lines):
             meta['torn_row'] = (f'line {lineno} dropped: the file ends in the middle of a row '
                                 '(the writer was interrupted)')
             continue
         fields = s.split(',')
-        if len(fields) != width:
-            raise SweepFileError(f'{name}:{lineno}: expected {width} fields, got {len(fields)}')
+        if len(fields) != len(header):
+            raise SweepFileError(f'{name}:{lineno}: expected {len(header)} fields, got '
+                                 f'{len(fields)}')
         try:
             vals = [float(fields[i]) for i in pos]
         except ValueError:
-            bad = next(c for c, i in zip(COLUMNS, pos) if not _is_float(fields[i]))
+            bad = next(c for c, i in zip(COLUMNS, pos, strict=True) if not _is_float(fields[i]))
             raise SweepFileError(f'{name}:{lineno}: {bad} is not a number: '
                                  f'{fields[header.index(bad)].strip()!r}') from None
-        for c, v in zip(COLUMNS, vals):
+        for c, v in zip(COLUMNS, vals, strict=True):
             if not math.isfinite(v):
                 raise SweepFileError(f'{name}:{lineno}: {c} is not finite ({v})')
         rows.append(vals)
         linenos.append(lineno)
     if len(rows) < MIN_POINTS:
         raise SweepFileError(f'{name}: too few points: {len(rows)} (at least {MIN_POINTS})')
-    a = np.array(rows)
+    return rows, linenos
+
+
+def _check_counts(a: np.ndarray, linenos: list[int], name: str) -> None:
     for col, label in ((0, 'index'), (9, 'n_samples')):
         v = a[:, col]
         bad = np.flatnonzero((v != np.round(v)) | (v < (0 if col == 0 else 1)) | (v > 2 ** 53))
@@ -394,12 +405,23 @@ def parse_sweep(text: str, name: str = '<sweep>') -> Sweep:
     neg = np.flatnonzero((a[:, 7:9] < 0).any(axis=1))
     if neg.size:
         raise SweepFileError(f'{name}:{linenos[neg[0]]}: std must not be negative')
+
+
+def parse_sweep(text: str, name: str = '<sweep>') -> Sweep:
+    """Parse the text of a sweep file (see read_sweep)."""
+    if not isinstance(text, str):
+        raise SweepFileError(f'{name}: not text')
+    lines = text.splitlines()
+    meta, header, header_line = _read_head(lines, name)
+    rows, linenos = _read_rows(text, lines, header, header_line, meta, name)
+    a = np.array(rows)
+    _check_counts(a, linenos, name)
     index = a[:, 0].astype(np.int64)
     _check_duplicates(index, a[:, 1:3], linenos, name)
-    nominal = _nominal(meta, name)
-    meta['nominal'] = nominal
+    meta['nominal'] = _nominal(meta, name)
     sweep = Sweep(a[:, 1:3], a[:, 3:5], a[:, 5:7], a[:, 7:9], a[:, 9].astype(np.int64), index,
                   meta)
+    _check_units(sweep, name)
     _check_reach(sweep, linenos, name)
     return sweep
 
@@ -431,6 +453,60 @@ def _check_duplicates(index: np.ndarray, targets: np.ndarray, linenos: list[int]
         t = targets[i] * 1e3
         raise SweepFileError(f'{name}:{linenos[j]}: duplicated point: target ({t[0]:.6f}, '
                              f'{t[1]:.6f}) mm also on line {linenos[i]}')
+
+
+def _slope(values: np.ndarray, ref: np.ndarray) -> float | None:
+    """k of values ~ k ref (least squares), None without a reference."""
+    with np.errstate(all='ignore'):
+        den = float(np.sum(ref * ref))
+        k = float(np.sum(values * ref)) / den if den > 0 else None
+    return k if k is not None and math.isfinite(k) else None
+
+
+def _check_unit(label: str, values: np.ndarray, ref: np.ndarray, unit: str, limit: float,
+                mistake: tuple[float, str], name: str) -> None:
+    """Refuse ``values`` that are ``mistake``'s factor times what ``ref`` implies, or that are
+    implausibly large (median beyond ``limit``) in ``unit``."""
+    if values.size == 0:
+        return
+    factor, text = mistake
+    k = _slope(values, ref)
+    if k is not None and 1.0 / UNIT_TOLERANCE < k / factor < UNIT_TOLERANCE:
+        raise SweepFileError(f'{name}: {label} are {k:.3g} x what the targets imply: {text}? '
+                             '(the file is SI: m, rad)')
+    med = float(np.median(np.abs(values)))
+    if med > limit:
+        hint = f'{text}?' if med / factor <= limit else f'not in {unit}?'
+        raise SweepFileError(f'{name}: {label} are implausible: median magnitude {med:.4g} '
+                             f'{unit}, beyond {limit:.3g} {unit}: {hint} (the file is SI: m, '
+                             'rad)')
+
+
+def _check_units(sweep: Sweep, name: str) -> None:
+    """Columns in the wrong unit (mm instead of m, deg instead of rad), named as such.
+
+    The targets must lie within the nominal robot's reach (median, so one bad row is left to
+    the reach check); the joint increments are compared with the nominal inverse kinematics
+    of the targets (the controller commanded exactly those), the readings with the targets
+    (absolute) or their displacements from the zero point (displacement).
+    """
+    p = sweep.nominal
+    reach = p.e + max(p.l11, p.l12) + max(p.l21, p.l22)
+    dist = np.linalg.norm(sweep.targets, axis=1)
+    _check_unit('target_x, target_y', dist, np.zeros_like(dist), 'm', reach, MM_FOR_M, name)
+    with np.errstate(all='ignore'):
+        ik = kin.inverse(sweep.targets, p)
+    ok = ik.status != kin.UNREACHABLE
+    _check_unit('dq1, dq2', sweep.dq[ok], ik.values[ok] - p.home, 'rad', math.pi, DEG_FOR_RAD,
+                name)
+    ref = np.zeros_like(sweep.meas)
+    if sweep.mode == meas_eq.ABSOLUTE:
+        ref = sweep.targets
+    elif sweep.mode == meas_eq.DISPLACEMENT:
+        ref = sweep.targets - kin.forward(p.home + sweep.zero_dq, p).values
+    _check_unit('meas_x, meas_y', sweep.meas, ref, 'm', 2 * reach, MM_FOR_M, name)
+    _check_unit('std_x, std_y', sweep.std, np.zeros_like(sweep.std), 'm', 2 * reach, MM_FOR_M,
+                name)
 
 
 def _check_reach(sweep: Sweep, linenos: list[int], name: str) -> None:

@@ -14,8 +14,8 @@ fit has seen, and lie inside the swept square where the identified model is trus
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -64,7 +64,7 @@ class SweepPlan:
     def size(self) -> int:
         return int(self.points.shape[0])
 
-    def joint_targets(self, home_position: Sequence[float]) -> np.ndarray:
+    def joint_targets(self, home_position: Sequence[float] | np.ndarray) -> np.ndarray:
         """Believed joint angles to command (N, 2): the driver's current home + ΔQ_d."""
         return np.asarray(home_position, dtype=float)[None, :] + self.dq
 
@@ -89,7 +89,7 @@ def nominal_dq(points: np.ndarray, nominal: FiveBarParams = kinematics.NOMINAL,
 def check_points(
     points: np.ndarray, nominal: FiveBarParams = kinematics.NOMINAL,
     margin: float = kinematics.DEFAULT_SINGULARITY_MARGIN,
-    home_position: Sequence[float] | None = None,
+    home_position: Sequence[float] | np.ndarray | None = None,
     joint_lower: Sequence[float] | None = None, joint_upper: Sequence[float] | None = None,
     label: str = 'point',
 ) -> list[str]:
@@ -135,7 +135,7 @@ def serpentine(points: np.ndarray, n: int) -> np.ndarray:
     return rows.reshape(-1, 2)
 
 
-def cell_centres(n: int, half_width: float, center: Sequence[float]) -> np.ndarray:
+def cell_centres(n: int, half_width: float, center: Sequence[float] | np.ndarray) -> np.ndarray:
     """Centres of the (n-1) x (n-1) cells of the n x n grid, raster order (rows of y)."""
     if n < 2:
         return np.zeros((0, 2))
@@ -170,7 +170,7 @@ OptimalSelector = Callable[[np.ndarray, int, FiveBarParams], np.ndarray]
 def make_plan(
     spec: PlanSpec, nominal: FiveBarParams = kinematics.NOMINAL,
     margin: float = kinematics.DEFAULT_SINGULARITY_MARGIN,
-    home_position: Sequence[float] | None = None,
+    home_position: Sequence[float] | np.ndarray | None = None,
     joint_lower: Sequence[float] | None = None, joint_upper: Sequence[float] | None = None,
     select_optimal: OptimalSelector | None = None,
 ) -> SweepPlan:

@@ -3,44 +3,61 @@
 Pure numpy/scipy (no rclpy). The facade is one call::
 
     from fivebar_calibration.identification import identify
-    report = identify(sweep, method='nlr', param_set='home+lengths')
+    report = identify(sweep, method=DEFAULT_METHOD, param_set=DEFAULT_PARAM_SET)
     if report.success:
-        adopt(report.home_position, report.link_lengths)
+        adopt(report.driver_parameters())   # {driver parameter name: values}, SI
     else:
-        log(report.message)          # refused: nothing to adopt
+        log(report.message)                 # refused: nothing to adopt
 
-``identify(sweep, *, method='nlr'|'iterative'|'both', param_set='home'|'home+lengths'|
-'extended', mode=None, nominal=None, robust=False, weighted=True, solver='gn', tol=5e-4,
-update='sensitivity', raise_on_refusal=False) -> IdentificationReport``; refusals come back as
-``success=False`` with the reason in ``message`` (or raise ``IdentificationError`` with
-``raise_on_refusal=True``). See ``facade`` for the report's fields and how before/after are
-computed.
+``identify(sweep, *, method=DEFAULT_METHOD, param_set=DEFAULT_PARAM_SET, mode=None,
+nominal=None, robust=False, weighted=True, solver='gn', tol=5e-4, update='sensitivity',
+raise_on_refusal=False) -> IdentificationReport``; refusals come back as ``success=False`` with
+the reason in ``message`` (or raise ``IdentificationError`` with ``raise_on_refusal=True``).
+``report.adequacy`` is the chi-square verdict (``adequate``, ``chi2``, ``p_value``,
+``suggested_param_set``, ``text``). See ``facade`` for how before/after are computed.
 
-Helpers for verification and tools:
+One registry per concept: ``PARAM_SETS`` / ``DEFAULT_PARAM_SET`` (``param_sets``: free
+parameters, units and display, the mapping to the driver's parameters) and ``METHODS`` /
+``DEFAULT_METHOD`` (``methods``).
+
+Signs: ``*_errors`` are believed minus measured, ``*_residuals`` measured minus model.
 
 * ``position_errors(true, adopted, targets)``: P_d - P_a (N, 2) of a robot ``true`` driven by a
   controller using ``adopted`` (simulation: the true positioning error after calibration);
-* ``reading_errors(sweep, params, rotation)`` / ``target_errors(sweep)``: the after / before
-  error vectors of a sweep;
+* ``target_errors(sweep)``: desired minus measured, the 'before' of a sweep;
+  ``reading_residuals(sweep, params, rotation)``: measured minus model readings, its 'after';
 * ``holdout`` / ``kfold`` (validation), ``select_poses`` (optimal pose selection),
   ``assess`` (identifiability).
 
-Modules: ``model_fit`` (residuals and analytic Jacobian, incl. frame rotation and the
-displacement zero point), ``regression`` (Gauss-Newton, LM, TRF, robust), ``iterative`` (the
-paper's E_G iteration), ``statistics`` (nlparci, covariance, chi-square, Table III figures),
+Modules: ``param_sets`` and ``methods`` (the registries), ``model_fit`` (residuals and analytic
+Jacobian, incl. frame rotation and the displacement zero point), ``regression`` (Gauss-Newton,
+LM, TRF, robust), ``iterative`` (the paper's E_G iteration), ``statistics`` (nlparci,
+covariance, chi-square, Table III figures), ``results`` (the report types),
 ``identifiability``, ``validation``, ``pose_selection``.
 """
 
-from .facade import (METHODS, PARAM_SETS, IdentificationError, IdentificationReport,
-                     MethodResult, build_problem, identify, position_errors, reading_errors,
-                     target_errors)
+from .facade import (
+    IdentificationError,
+    IdentificationReport,
+    MethodResult,
+    build_problem,
+    identify,
+    position_errors,
+    reading_residuals,
+    target_errors,
+)
 from .identifiability import Identifiability, assess
+from .methods import DEFAULT_METHOD, METHODS
+from .param_sets import DEFAULT as DEFAULT_PARAM_SET
+from .param_sets import PARAM_SETS, ParamSet
 from .pose_selection import PoseSelection, select_from_jacobian, select_poses
+from .statistics import Adequacy
 from .validation import ValidationResult, holdout, kfold
 
 __all__ = [
-    'METHODS', 'PARAM_SETS', 'IdentificationError', 'IdentificationReport', 'MethodResult',
-    'build_problem', 'identify', 'position_errors', 'reading_errors', 'target_errors',
-    'Identifiability', 'assess', 'PoseSelection', 'select_from_jacobian', 'select_poses',
-    'ValidationResult', 'holdout', 'kfold',
+    'DEFAULT_METHOD', 'DEFAULT_PARAM_SET', 'METHODS', 'PARAM_SETS', 'ParamSet', 'Adequacy',
+    'IdentificationError', 'IdentificationReport', 'MethodResult', 'build_problem', 'identify',
+    'position_errors', 'reading_residuals', 'target_errors', 'Identifiability', 'assess',
+    'PoseSelection', 'select_from_jacobian', 'select_poses', 'ValidationResult', 'holdout',
+    'kfold',
 ]

@@ -18,7 +18,8 @@ False, a one-line message naming the parameter and the fix) on any of three grou
    shrinks every column alike, so the condition number stays small while the information goes.
 
 The fix named is what helps: more points, a wider grid (with the span the points cover now), or
-fewer free parameters (the next smaller named set).
+fewer free parameters: the next smaller registered set (``param_sets``), also given as data in
+``suggested_param_set`` so that each interface can name its own flag for it.
 """
 
 from __future__ import annotations
@@ -26,14 +27,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from fivebar_interfaces_py import kinematics as kin
 
 from . import model_fit as mf
+from . import param_sets as ps
 
 COND_MAX = 1e8
 #: Largest acceptable standard deviation of an estimate (SI) by unit.
 MAX_STD = {'rad': 0.01, 'm': 1e-3}
-SMALLER_SET = {'extended': 'home+lengths', 'home+lengths': 'home'}
 
 
 @dataclass
@@ -49,6 +51,7 @@ class Identifiability:
     weakest: str | None = None
     predicted_std: dict[str, float] | None = None
     std_source: str = ''
+    suggested_param_set: str | None = None   # the smaller registered set to try when refused
 
     def to_dict(self) -> dict:
         return {
@@ -57,6 +60,7 @@ class Identifiability:
             'condition_number': self.condition_number,
             'least_observable': self.least_observable, 'weakest': self.weakest,
             'predicted_std': self.predicted_std, 'std_source': self.std_source,
+            'suggested_param_set': self.suggested_param_set,
         }
 
 
@@ -72,14 +76,25 @@ def _span_mm(problem: mf.FitProblem, x: np.ndarray) -> str:
     return f'{w[0]:.1f} x {w[1]:.1f} mm'
 
 
+def _smaller(param_set: str | None) -> str | None:
+    return ps.PARAM_SETS[param_set].smaller if param_set in ps.PARAM_SETS else None
+
+
 def _fix(problem: mf.FitProblem, x: np.ndarray, param_set: str | None) -> str:
     fix = f'measure more points or a wider grid (these span {_span_mm(problem, x)})'
-    smaller = SMALLER_SET.get(param_set or '')
+    smaller = _smaller(param_set)
     if smaller:
-        fix += f', or free fewer parameters (--params {smaller})'
+        fix += f', or free fewer parameters (parameter set {smaller})'
     elif len(problem.names) > 2:
         fix += ', or free fewer parameters'
     return fix
+
+
+def _refused(info: Identifiability, message: str, param_set: str | None) -> Identifiability:
+    info.identifiable = False
+    info.message = message
+    info.suggested_param_set = _smaller(param_set)
+    return info
 
 
 def assess(
@@ -98,29 +113,28 @@ def assess(
     label = param_set or ', '.join(names)
     n = problem.n_points
     if n < p:
-        return Identifiability(
-            False, f'too few points for {label}: {n} points give {2 * n} readings for {p} '
-                   f'parameters, at least {p} points are needed; '
-                   f'{_fix(problem, x, param_set)}', names)
+        return _refused(Identifiability(False, '', names),
+                        f'too few points for {label}: {n} points give {2 * n} readings for {p} '
+                        f'parameters, at least {p} points are needed; '
+                        f'{_fix(problem, x, param_set)}', param_set)
     j = mf.jacobian(x, problem) if jac is None else np.asarray(jac, dtype=float)
     norms = np.linalg.norm(j, axis=0)
     dead = [names[i] for i in np.flatnonzero(~(norms > 0))]
     if dead:
-        return Identifiability(
-            False, f'{", ".join(dead)} not identifiable: the readings do not depend on it at '
-                   f'these points; {_fix(problem, x, param_set)}', names, weakest=dead[0])
+        return _refused(Identifiability(False, '', names, weakest=dead[0]),
+                        f'{", ".join(dead)} not identifiable: the readings do not depend on it '
+                        f'at these points; {_fix(problem, x, param_set)}', param_set)
     _, s, vt = np.linalg.svd(j / norms, full_matrices=False)
     cond = float(s[0] / s[-1]) if s[-1] > 0 else float('inf')
     v = vt[-1]
     weakest = names[int(np.argmax(np.abs(v)))]
     info = Identifiability(True, '', names, [float(a) for a in s], cond,
-                           {nm: float(c) for nm, c in zip(names, v)}, weakest)
+                           {nm: float(c) for nm, c in zip(names, v, strict=True)}, weakest)
     if not cond <= COND_MAX:
-        info.identifiable = False
-        info.message = (f'{weakest} not identifiable from these points: the combination '
-                        f'{_direction(names, v)} barely changes the readings (condition number '
-                        f'{cond:.3g} > {COND_MAX:.0e}); {_fix(problem, x, param_set)}')
-        return info
+        return _refused(info, f'{weakest} not identifiable from these points: the combination '
+                              f'{_direction(names, v)} barely changes the readings (condition '
+                              f'number {cond:.3g} > {COND_MAX:.0e}); '
+                              f'{_fix(problem, x, param_set)}', param_set)
     if cov is None:
         jtj_inv = np.linalg.inv(j.T @ j)
         if problem.sigma is not None:
@@ -133,20 +147,19 @@ def assess(
         info.message = f'identifiable (condition number {cond:.3g})'
         return info
     sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    info.predicted_std = {nm: float(a) for nm, a in zip(names, sd)}
-    limits = np.array([MAX_STD[mf.FREE_UNITS[nm]] for nm in names])
+    info.predicted_std = {nm: float(a) for nm, a in zip(names, sd, strict=True)}
+    limits = np.array([MAX_STD[ps.PARAMETERS[nm].unit] for nm in names])
     bad = np.flatnonzero(sd > limits)
     if bad.size:
         i = int(bad[np.argmax(sd[bad] / limits[bad])])
-        unit = mf.FREE_UNITS[names[i]]
-        shown = f'{sd[i]:.3g} rad' if unit == 'rad' else f'{sd[i] * 1e3:.3g} mm'
-        limit = f'{limits[i]:g} rad' if unit == 'rad' else f'{limits[i] * 1e3:g} mm'
-        info.identifiable = False
+        par = ps.PARAMETERS[names[i]]
+        shown = f'{sd[i] * par.scale:.3g} {par.shown}'
+        limit = f'{limits[i] * par.scale:g} {par.shown}'
         info.weakest = names[i]
-        info.message = (f'{names[i]} not identifiable from these points: its standard '
-                        f'deviation would be {shown} (limit {limit}, from {info.std_source}); '
-                        f'least observable direction {_direction(names, v)}; '
-                        f'{_fix(problem, x, param_set)}')
-        return info
+        return _refused(info, f'{names[i]} not identifiable from these points: its standard '
+                              f'deviation would be {shown} (limit {limit}, from '
+                              f'{info.std_source}); least observable direction '
+                              f'{_direction(names, v)}; {_fix(problem, x, param_set)}',
+                        param_set)
     info.message = f'identifiable (condition number {cond:.3g})'
     return info

@@ -32,10 +32,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import measurement as meas_eq
 
+from . import methods as mth
 from . import model_fit as mf
+from . import param_sets as ps
 
 UPDATES = ('sensitivity', 'home_jacobian')
 DEFAULT_TOL = 5e-4
@@ -80,14 +83,15 @@ def iterate(
     problem: mf.FitProblem, x0: np.ndarray | None = None, *, tol: float = DEFAULT_TOL,
     max_iter: int = 200, update: str = 'sensitivity', refine: bool = True,
 ) -> IterativeResult:
-    """Run the iterative method on a home-only problem (problem.names == theta10, theta20).
+    """Run the iterative method on a home-only problem (the methods.ITERATIVE_SET parameters).
 
     Stops when the largest update component is below ``tol`` rad. With ``refine`` (default) the
     update that met the tolerance is applied too, so the result is one step past it: Newton's
     quadratic convergence then makes it exact to far below ``tol`` at no extra cost.
     """
-    if tuple(problem.names) != ('theta10', 'theta20'):
-        raise ValueError('the iterative method identifies the home only: free theta10, theta20')
+    home = ps.get(mth.ITERATIVE_SET).free
+    if tuple(problem.names) != home:
+        raise ValueError(f'the iterative method identifies the home only: free {", ".join(home)}')
     if update not in UPDATES:
         raise ValueError(f'update must be one of {", ".join(UPDATES)}, got {update!r}')
     if not tol > 0:

@@ -12,11 +12,13 @@ the rotation of the interferometer frame against the base frame. The zero point 
 mode moves with the parameters: its Jacobian enters every row (dh_i = R^T (dP_i - dP_zero)).
 
 The full parameter vector is ``FULL_NAMES`` = kinematics.PARAM_NAMES + ('rotation',). A fit frees
-a subset of it; ``l1`` and ``l2`` tie both legs' links (l11 = l12, l21 = l22) as the paper's
-model does. Free parameters are in SI (rad, m).
+a subset of it, named in ``param_sets`` (the registry of free parameters and named sets); ``l1``
+and ``l2`` tie both legs' links (l11 = l12, l21 = l22) as the paper's model does. Free
+parameters are in SI (rad, m).
 
-Residuals follow scipy's ``fun(x, *args)`` form, model minus data, divided by the reading's
-standard deviation when one is given, flattened as (x_0, y_0, x_1, y_1, ...)::
+Residuals follow scipy's ``fun(x, *args)`` form, measured minus model (m - h, the sign every
+``*residuals`` of this package has; ``*errors`` are believed minus measured), divided by the
+reading's standard deviation when one is given, flattened as (x_0, y_0, x_1, y_1, ...)::
 
     least_squares(residuals, problem.x0, jac=jacobian, args=(problem,))
 
@@ -25,41 +27,28 @@ Everything is vectorised over the points; one forward call covers the points and
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
+
 from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import measurement as meas_eq
 
-#: Full parameter vector: the robot's seven and the interferometer frame rotation (rad).
-FULL_NAMES = kin.PARAM_NAMES + ('rotation',)
-FULL_UNITS = kin.PARAM_UNITS + ('rad',)
+from . import param_sets as ps
 
+# The free parameters and the named sets live in param_sets; these are views of it.
+FULL_NAMES = ps.FULL_NAMES
+FULL_UNITS = ps.FULL_UNITS
 #: Free-parameter names and the full-vector entries each one moves.
-FREE_TO_FULL = {
-    'theta10': ('theta10',), 'theta20': ('theta20',), 'e': ('e',),
-    'l1': ('l11', 'l12'), 'l2': ('l21', 'l22'),
-    'l11': ('l11',), 'l12': ('l12',), 'l21': ('l21',), 'l22': ('l22',),
-    'rotation': ('rotation',),
-}
-FREE_UNITS = {n: ('rad' if n in ('theta10', 'theta20', 'rotation') else 'm') for n in FREE_TO_FULL}
-
-#: The named parameter sets of the issue.
-PARAM_SETS = {
-    'home': ('theta10', 'theta20'),
-    'home+lengths': ('theta10', 'theta20', 'e', 'l1', 'l2'),
-    'extended': ('theta10', 'theta20', 'e', 'l11', 'l12', 'l21', 'l22', 'rotation'),
-}
+FREE_TO_FULL = {n: p.slots for n, p in ps.PARAMETERS.items()}
+FREE_UNITS = {n: p.unit for n, p in ps.PARAMETERS.items()}
 
 
 def free_names(param_set: str | Sequence[str]) -> tuple[str, ...]:
     """Free names of a named set or an explicit sequence, checked (ValueError with a reason)."""
     if isinstance(param_set, str):
-        if param_set not in PARAM_SETS:
-            raise ValueError(f'param_set must be one of {", ".join(PARAM_SETS)}, '
-                             f'got {param_set!r}')
-        return PARAM_SETS[param_set]
+        return ps.get(param_set).free
     names = tuple(param_set)
     if not names:
         raise ValueError('at least one free parameter is needed')
@@ -115,14 +104,14 @@ class FitProblem:
         v = self.full(x)
         return kin.FiveBarParams.from_vector(v[:7]), float(v[7])
 
-    def subset(self, rows: np.ndarray) -> 'FitProblem':
+    def subset(self, rows: np.ndarray) -> FitProblem:
         """The same problem on a subset of the points (validation, pose selection)."""
         rows = np.asarray(rows)
         return FitProblem(self.dq[rows], self.meas[rows],
                           None if self.sigma is None else self.sigma[rows], self.mode,
                           self.zero_dq, self.names, self.base.copy(), self.tie)
 
-    def with_free(self, names: Sequence[str], x: np.ndarray | None = None) -> 'FitProblem':
+    def with_free(self, names: Sequence[str], x: np.ndarray | None = None) -> FitProblem:
         """The same data with another free set, fixed values taken at x (default x0)."""
         base = self.full(self.x0 if x is None else x)
         names = free_names(names)
@@ -151,7 +140,7 @@ def _as_points(name: str, a, n: int | None = None) -> np.ndarray:
 
 def make_problem(
     dq: np.ndarray, meas: np.ndarray, *, mode: str, nominal: kin.FiveBarParams,
-    free: str | Sequence[str] = 'home', zero_dq: Sequence[float] = (0.0, 0.0),
+    free: str | Sequence[str] = 'home', zero_dq: Sequence[float] | np.ndarray = (0.0, 0.0),
     sigma: np.ndarray | None = None, rotation: float = 0.0,
 ) -> FitProblem:
     """Check the inputs and build a FitProblem; ValueError with a plain reason when they are bad.
@@ -221,8 +210,8 @@ def reach_status(x: np.ndarray, problem: FitProblem) -> np.ndarray:
 
 
 def residuals(x: np.ndarray, problem: FitProblem) -> np.ndarray:
-    """Weighted residuals (h(x) - m) / sigma, shape (2N,)."""
-    r = predict(x, problem) - problem.meas
+    """Weighted residuals (m - h(x)) / sigma, measured minus model, shape (2N,)."""
+    r = problem.meas - predict(x, problem)
     if problem.sigma is not None:
         r = r / problem.sigma
     return r.ravel()
@@ -258,13 +247,18 @@ def model_jacobian(x: np.ndarray, problem: FitProblem) -> np.ndarray:
 
 
 def jacobian(x: np.ndarray, problem: FitProblem) -> np.ndarray:
-    """Jacobian of ``residuals``, shape (2N, p)."""
+    """Jacobian of ``residuals``, -dh/dx / sigma, shape (2N, p)."""
     j = model_jacobian(x, problem).reshape(2 * problem.n_points, problem.n_free)
     if problem.sigma is not None:
-        j = j / problem.sigma.reshape(-1, 1)
-    return j
+        return j / -problem.sigma.reshape(-1, 1)
+    return -j
 
 
-def residuals_and_jacobian(x: np.ndarray, problem: FitProblem) -> tuple[np.ndarray, np.ndarray]:
-    """Both at once (one forward pass shared)."""
-    return residuals(x, problem), jacobian(x, problem)
+def predicted_readings(dq: np.ndarray, params: kin.FiveBarParams, mode: str,
+                       zero_dq: Sequence[float] | np.ndarray = (0.0, 0.0),
+                       rotation: float = 0.0) -> np.ndarray:
+    """Readings h (N, 2), m, that ``params`` predicts at joint increments dq (N, 2), rad."""
+    dq = np.atleast_2d(np.asarray(dq, dtype=float))
+    prob = make_problem(dq, np.zeros_like(dq), mode=mode, nominal=params, zero_dq=zero_dq,
+                        rotation=rotation)
+    return predict(prob.x0, prob)

@@ -25,9 +25,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from fivebar_interfaces_py import kinematics as kin
+from fivebar_interfaces_py import measurement as meas_eq
 
 from . import model_fit as mf
+from . import param_sets as ps
 
 CRITERIA = ('D', 'O1')
 
@@ -46,7 +49,7 @@ class PoseSelection:
 
 def candidate_jacobian(
     candidates: np.ndarray, *, mode: str, nominal: kin.FiveBarParams = kin.NOMINAL,
-    param_set: str = 'home+lengths', zero_dq=(0.0, 0.0),
+    param_set: str = ps.DEFAULT, zero_dq=(0.0, 0.0),
 ) -> np.ndarray:
     """(N, 2, p) identification Jacobian of candidate target points at the nominal model."""
     c = np.atleast_2d(np.asarray(candidates, dtype=float))
@@ -135,13 +138,14 @@ def select_from_jacobian(jac: np.ndarray, k: int, criterion: str = 'D',
 
 
 def select_poses(
-    candidates: np.ndarray, k: int, *, mode: str = 'displacement',
+    candidates: np.ndarray, k: int, *, mode: str = meas_eq.DISPLACEMENT,
     nominal: kin.FiveBarParams = kin.NOMINAL,
-    param_set: str = 'home+lengths', criterion: str = 'D', zero_dq=(0.0, 0.0),
+    param_set: str = ps.DEFAULT, criterion: str = 'D', zero_dq=(0.0, 0.0),
 ) -> PoseSelection:
     """Choose k of the candidate target points (N, 2), m, for identifying ``param_set``.
 
-    Defaults: displacement mode (the rig's interferometer, zeroed at home) and home+lengths.
+    Defaults: displacement mode (the rig's interferometer, zeroed at home) and the registry's
+    default parameter set.
     """
     jac = candidate_jacobian(candidates, mode=mode, nominal=nominal, param_set=param_set,
                              zero_dq=zero_dq)

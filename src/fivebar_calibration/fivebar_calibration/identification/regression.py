@@ -69,7 +69,7 @@ class FitResult:
 
     @property
     def values(self) -> dict[str, float]:
-        return dict(zip(self.names, (float(v) for v in self.x)))
+        return dict(zip(self.names, (float(v) for v in self.x), strict=True))
 
 
 def _column_scale(jac: np.ndarray) -> np.ndarray:

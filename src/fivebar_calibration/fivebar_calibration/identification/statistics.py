@@ -7,7 +7,8 @@
   (robust fits) s^2 and J^T J carry the weights.
 * ``chi2_test``: model adequacy. With the reading standard deviations known (weighted fit) the
   sum of squared weighted residuals follows chi^2(n - p) when the model is right; a p-value
-  below ``alpha`` (default 1e-3) says the model leaves more than the noise.
+  below ``alpha`` (default 1e-3) says the model leaves more than the noise. ``Adequacy`` is
+  the structured verdict an identification reports (with the parameter set to try next).
 * ``error_stats``: Table III statistics of position-error vectors (N, 2): per-point norms, their
   mean, max, sample variance (ddof = 1, MATLAB's ``var``) and RMS, in m (m^2 for variance).
 
@@ -99,12 +100,12 @@ class Chi2Test:
         return asdict(self)
 
 
-def chi2_test(normalized_resid: np.ndarray | None, n_free: int, alpha: float = 1e-3,
-              suggestion: str = '') -> Chi2Test:
+def chi2_test(normalized_resid: np.ndarray | None, n_free: int,
+              alpha: float = 1e-3) -> Chi2Test:
     """Chi-square test of residuals already divided by their noise standard deviations.
 
-    ``None`` (no noise level known) gives an unavailable test with a message saying so.
-    ``suggestion`` is appended to the message when the model is rejected.
+    ``None`` (no noise level known) gives an unavailable test with a message saying so. The
+    messages name no interface's flags: ``Adequacy`` carries the suggestion as data.
     """
     if normalized_resid is None:
         return Chi2Test(False, message='no noise level known (no std in the file and no '
@@ -117,11 +118,9 @@ def chi2_test(normalized_resid: np.ndarray | None, n_free: int, alpha: float = 1
     p = float(stats.chi2.sf(chi2, dof))
     red = chi2 / dof
     if p < alpha:
-        msg = (f'model inadequate: residuals are {np.sqrt(red):.3g} x the measurement noise '
-               f'(chi2 = {chi2:.4g}, dof = {dof}, p = {p:.2g})')
-        if suggestion:
-            msg += f'; {suggestion}'
-        return Chi2Test(True, chi2, dof, red, p, False, msg)
+        return Chi2Test(True, chi2, dof, red, p, False,
+                        f'model inadequate: residuals are {np.sqrt(red):.3g} x the measurement '
+                        f'noise (chi2 = {chi2:.4g}, dof = {dof}, p = {p:.2g})')
     if stats.chi2.cdf(chi2, dof) < alpha:
         msg = (f'residuals are smaller than the stated noise ({np.sqrt(red):.3g} x, '
                f'p = {stats.chi2.cdf(chi2, dof):.2g}): the std column overstates the noise')
@@ -129,6 +128,41 @@ def chi2_test(normalized_resid: np.ndarray | None, n_free: int, alpha: float = 1
     return Chi2Test(True, chi2, dof, red, p, True,
                     f'residuals consistent with the measurement noise (chi2/dof = {red:.3g}, '
                     f'p = {p:.2g})')
+
+
+@dataclass
+class Adequacy:
+    """The model-adequacy verdict of an identification, as data for each interface to phrase.
+
+    ``suggested_param_set`` names the registered set to try when the model is inadequate (None
+    when it is adequate or no larger set exists); ``text`` is a sentence without any flag.
+    """
+
+    adequate: bool
+    chi2: float
+    dof: int
+    p_value: float
+    reduced: float
+    suggested_param_set: str | None
+    text: str
+
+    @classmethod
+    def from_test(cls, test: Chi2Test, larger: str | None) -> Adequacy | None:
+        """The verdict of an available test (None otherwise); ``larger``: the next larger set."""
+        if not test.available:
+            return None
+        # an available test has all its figures
+        assert test.chi2 is not None and test.dof is not None and test.p_value is not None
+        assert test.reduced is not None
+        text = test.message
+        if not test.adequate and larger is None:
+            text += ('; errors outside even the largest model remain (backlash, elasticity, a '
+                     'misaligned mirror?)')
+        return cls(bool(test.adequate), float(test.chi2), int(test.dof), float(test.p_value),
+                   float(test.reduced), None if test.adequate else larger, text)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
 
 
 def error_stats(err: np.ndarray) -> dict[str, float]:

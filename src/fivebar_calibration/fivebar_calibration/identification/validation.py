@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fivebar_interfaces_py import kinematics as kin
+
 from ..sweep_csv import Sweep
 from . import facade
 from . import statistics as st
@@ -35,10 +37,10 @@ class ValidationResult:
     test_after: dict = field(default_factory=dict)
     folds: list[dict] = field(default_factory=list)
     test_index: np.ndarray | None = None       # sweep indices of the held-out points
-    test_errors: np.ndarray | None = None      # (n_test, 2) held-out reading errors, m
+    test_errors: np.ndarray | None = None      # (n_test, 2) held-out reading residuals, m
 
     def to_dict(self) -> dict:
-        return facade._jsonable({
+        return facade.jsonable({
             'scheme': self.scheme, 'success': self.success, 'message': self.message,
             'train_before': self.train_before, 'train_after': self.train_after,
             'test_before': self.test_before, 'test_after': self.test_after,
@@ -56,10 +58,10 @@ def _evaluate(sweep: Sweep, train: np.ndarray, test: np.ndarray, kwargs: dict):
     if not rep.success:
         return rep, fold, None, None, None
     rot = rep.frame_rotation or 0.0
-    e_test = facade.reading_errors(te, rep.params, rot, mode)
-    e_train = facade.reading_errors(tr, rep.params, rot, mode)
+    e_test = facade.reading_residuals(te, rep.params, rot, mode)
+    e_train = facade.reading_residuals(tr, rep.params, rot, mode)
     b_test = facade.target_errors(te, nominal, mode)
-    fold.update(estimates=dict(zip(facade.kin.PARAM_NAMES, rep.params.vector())),
+    fold.update(estimates=dict(zip(kin.PARAM_NAMES, rep.params.vector(), strict=True)),
                 train_after=st.error_stats(e_train), test_after=st.error_stats(e_test),
                 test_before=st.error_stats(b_test))
     return rep, fold, e_train, e_test, b_test
@@ -79,16 +81,23 @@ def holdout(sweep: Sweep, *, fraction: float = 0.25, seed: int = 0,
     rep, fold, e_train, e_test, b_test = _evaluate(sweep, train, test, identify_kwargs)
     res = ValidationResult('holdout', rep.success, rep.message, folds=[fold])
     if rep.success:
-        res.train_before = st.error_stats(facade.target_errors(
-            sweep.subset(train), identify_kwargs.get('nominal'), identify_kwargs.get('mode')))
-        res.train_after = st.error_stats(e_train)
-        res.test_before = st.error_stats(b_test)
-        res.test_after = st.error_stats(e_test)
-        res.test_index = sweep.index[test]
-        res.test_errors = e_test
+        _fill(res, sweep.subset(train), identify_kwargs, e_train, b_test, e_test,
+              sweep.index[test])
         res.message = (f'held-out mean error {res.test_after["mean"] * 1e3:.4g} mm on '
                        f'{n_test} points (training {res.train_after["mean"] * 1e3:.4g} mm)')
     return res
+
+
+def _fill(res: ValidationResult, train: Sweep, identify_kwargs: dict, e_train: np.ndarray,
+          b_test: np.ndarray, e_test: np.ndarray, test_index: np.ndarray) -> None:
+    """The before/after statistics of a validation (training rows ``train``)."""
+    res.train_before = st.error_stats(facade.target_errors(
+        train, identify_kwargs.get('nominal'), identify_kwargs.get('mode')))
+    res.train_after = st.error_stats(e_train)
+    res.test_before = st.error_stats(b_test)
+    res.test_after = st.error_stats(e_test)
+    res.test_index = test_index
+    res.test_errors = e_test
 
 
 def kfold(sweep: Sweep, *, k: int = 5, seed: int = 0, **identify_kwargs) -> ValidationResult:
@@ -119,13 +128,8 @@ def kfold(sweep: Sweep, *, k: int = 5, seed: int = 0, **identify_kwargs) -> Vali
     test_rows = np.concatenate(tests)
     e_test = np.concatenate(e_tests)
     res = ValidationResult('kfold', True, '', folds=folds)
-    res.train_before = st.error_stats(facade.target_errors(
-        sweep, identify_kwargs.get('nominal'), identify_kwargs.get('mode')))
-    res.train_after = st.error_stats(np.concatenate(e_trains))
-    res.test_before = st.error_stats(np.concatenate(b_tests))
-    res.test_after = st.error_stats(e_test)
-    res.test_index = sweep.index[test_rows]
-    res.test_errors = e_test
+    _fill(res, sweep, identify_kwargs, np.concatenate(e_trains), np.concatenate(b_tests), e_test,
+          sweep.index[test_rows])
     res.message = (f'{k}-fold held-out mean error {res.test_after["mean"] * 1e3:.4g} mm '
                    f'(training {res.train_after["mean"] * 1e3:.4g} mm)')
     return res
