@@ -22,8 +22,16 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'tests'))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-from rig import (SOAK_CALIBRATION, SOAK_MAX_GROWTH, SOAK_RATE, Calibration,  # noqa: E402
-                 calibration_args, driver_args, interferometer_args, soak)
+from rig import (  # noqa: E402
+    SOAK_CALIBRATION,
+    SOAK_MAX_GROWTH,
+    SOAK_RATE,
+    Calibration,
+    calibration_args,
+    driver_args,
+    interferometer_args,
+    soak,
+)
 from rosutil import NodeProcess, RosHarness, allocate_domain, ros_env  # noqa: E402
 
 

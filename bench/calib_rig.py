@@ -6,12 +6,11 @@ starts a calibration and waits for its result. Imported by bench_calibration_*.p
 from __future__ import annotations
 
 import contextlib
-import json
 import re
 import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'tests'))
@@ -20,6 +19,7 @@ from std_msgs.msg import String  # noqa: E402, I001
 from std_srvs.srv import Trigger  # noqa: E402
 
 from fivebar_interfaces_py import names, qos  # noqa: E402
+from rig import result_of  # noqa: E402
 from rosutil import NodeProcess, RosHarness, allocate_domain, ros_env  # noqa: E402
 
 CONFIG = ROOT / 'config'
@@ -73,14 +73,7 @@ class Rig:
         if not answer.success:
             raise SystemExit(f'calibration refused: {answer.message}')
         run = re.search(r'run (\S+?):', answer.message).group(1)
-
-        def find():
-            for msg in list(self.results):
-                data = json.loads(msg.data)
-                if data.get('run') == run:
-                    return data
-            return None
-        result = self.ros.wait(find, timeout, 'the calibration result')
+        result = result_of(self.ros, self.results, run, timeout, f'{self.node}/result')
         if not result['success']:
             logs = '\n'.join(p.log()[-2000:] for p in self.procs)
             raise SystemExit(f'calibration failed: {result["message"]}\n{logs}')

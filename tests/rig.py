@@ -22,12 +22,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from rosutil import NodeProcess, executable, ros_env, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from fivebar_interfaces_py import conversions, names, qos
-from rosutil import NodeProcess, executable, ros_env, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
@@ -87,6 +87,17 @@ def start_rig(spawn, ns: str = '', profile: str = 'paper_experiment', out: Path 
     return Procs(drv, ifm, cal)
 
 
+def result_of(ros, results: list, run: str, timeout: float, topic: str) -> dict:
+    """The result of run ``run`` among the ``~/result`` messages received so far (waits)."""
+    def find():
+        for msg in list(results):
+            data = json.loads(msg.data)
+            if data.get('run') == run:
+                return data
+        return None
+    return ros.wait(find, timeout, f'the result of run {run} on {topic}')
+
+
 class Calibration:
     """Test-side view of one calibration node (and its rig) in namespace ``ns``."""
 
@@ -112,13 +123,7 @@ class Calibration:
         return m.group(1)
 
     def result(self, run: str, timeout: float = 120.0) -> dict:
-        def find():
-            for msg in list(self.results):
-                data = json.loads(msg.data)
-                if data.get('run') == run:
-                    return data
-            return None
-        return self.ros.wait(find, timeout, f'the result of run {run} on {self.node}/result')
+        return result_of(self.ros, self.results, run, timeout, f'{self.node}/result')
 
     def last_result(self, timeout: float = 120.0) -> dict:
         self.ros.wait(lambda: self.results, timeout, f'a result on {self.node}/result')

@@ -18,8 +18,9 @@ import signal
 import subprocess
 import threading
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -215,5 +216,6 @@ class RosHarness:
     def get_parameters(self, node: str, names: list[str], timeout: float = 20.0) -> dict:
         req = GetParameters.Request(names=names)
         res = self.call(GetParameters, f'{node}/get_parameters', req, timeout, resend=1.0)
+        # rclpy answers an empty values list when any name is undeclared: that gives {}
         return {n: Parameter.from_parameter_msg(ParameterMsg(name=n, value=v)).value
-                for n, v in zip(names, res.values)}
+                for n, v in zip(names, res.values, strict=False)}

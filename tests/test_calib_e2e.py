@@ -11,11 +11,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rig import (
+    CAL_CONFIG,
+    NOMINAL_HOME,
+    TRUTH,
+    Calibration,
+    driver_args,
+    interferometer_args,
+    start_rig,
+)
+from rosutil import executable, ros_env
 
 from fivebar_interfaces_py import conversions, names
-from rig import (CAL_CONFIG, NOMINAL_HOME, NOMINAL_LENGTHS, TRUTH, Calibration, driver_args,
-                 interferometer_args, start_rig)
-from rosutil import executable, ros_env
 
 pytestmark = pytest.mark.ros
 
@@ -87,44 +94,6 @@ def test_good_path_adopts_near_truth_values_writes_files_and_refuses_a_second_st
     assert list(got[names.P_HOME_POSITION]) == home
     assert list(got[names.P_LINK_LENGTHS]) == lengths
     assert len(got[names.P_LINK_LENGTHS_EXTENDED]) == 0
-
-
-def test_cancel_mid_sweep_stops_the_robot_adopts_nothing_and_the_node_is_ready_again(
-        spawn, ros, tmp_path):
-    out = tmp_path / 'out'
-    # slow enough to cancel in the middle: real time moves, 0.2 s settle per point
-    start_rig(spawn, out=out, time_scale=2.0, rate=200.0,
-              cal_extra=('-p', 'grid_size:=6', '-p', 'plots:=false'))
-    cal = Calibration(ros)
-    answer = cal.start()
-    assert answer.success, answer.message
-    run = cal.run_id(answer)
-    ros.wait(lambda: cal.state().get(names.CAL_KEY_STATE) == 'sweeping' and
-             int(cal.state().get(names.CAL_KEY_POINT, 0)) >= 2, 60, 'two points measured')
-    ros.wait(lambda: cal.driver_state() == 'moving', 30, 'the robot moving')
-    stop = cal.cancel()
-    assert stop.success and stop.message.startswith('cancelling')
-    result = cal.result(run)
-    assert not result['success'] and result['state'] == 'cancelled'
-    assert 'nothing adopted' in result['message'] and not result['adopted']
-    # the robot stops and stays stopped
-    ros.wait(lambda: cal.driver_state() == 'idle', 10, 'the driver idle after ~/stop')
-    ros.wait(lambda: cal.joints and max(abs(v) for v in cal.joints[-1].velocity) == 0.0, 10,
-             'velocity 0')
-    n = len(cal.joints)
-    ros.wait(lambda: len(cal.joints) > n + 20, 10, 'more joint states')
-    assert cal.joints[-1].position == cal.joints[n].position
-    assert cal.driver_params() == {names.P_HOME_POSITION: NOMINAL_HOME,
-                                   names.P_LINK_LENGTHS: NOMINAL_LENGTHS}
-    assert not (out / 'calibration.yaml').exists()
-    rows = Path(result['files']['sweep_csv']).read_text().splitlines()
-    assert len([r for r in rows if r[:1].isdigit()]) >= 2   # the rows measured are on disk
-    assert cal.cancel().message == 'no calibration is running'
-    # ready again: a new run is accepted (and cancelled at once to keep the test short)
-    again = cal.start()
-    assert again.success, again.message
-    cal.cancel()
-    assert cal.result(cal.run_id(again))['state'] == 'cancelled'
 
 
 def test_two_namespaced_rigs_calibrate_at_the_same_time(spawn, ros, tmp_path):

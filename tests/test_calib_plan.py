@@ -128,7 +128,7 @@ def test_settings_defaults_equal_the_config_file():
 
 
 def test_settings_checks_give_one_line_reasons():
-    assert cfg.check(names.P_CAL_GRID_SIZE, 0).startswith('grid_size must be in [1, 50]')
+    assert cfg.check(names.P_CAL_GRID_SIZE, 1).startswith('grid_size must be in [2, 50]')
     assert cfg.check(names.P_CAL_GRID_SIZE, 7) is None
     assert 'one of' in cfg.check(names.P_CAL_METHOD, 'magic')
     assert 'finite' in cfg.check(names.P_CAL_HALF_WIDTH, float('inf'))
@@ -138,7 +138,7 @@ def test_settings_checks_give_one_line_reasons():
     assert cfg.check('not_ours', object()) is None
     for name, spec in cfg.PARAMETERS.items():
         assert cfg.check(name, spec.default) is None, name
-        assert '\n' not in cfg.description(spec)
+        assert '\n' not in spec.describe() + spec.constraints()
 
 
 def test_settings_snapshot_and_plan_spec():
@@ -152,10 +152,8 @@ def test_settings_snapshot_and_plan_spec():
 
 
 def test_optimal_plan_with_the_identification_librarys_pose_selection():
-    from fivebar_calibration.calibration_node import _optimal_selector
-    select = _optimal_selector('displacement', 'home+lengths')
-    if select is None:
-        pytest.skip('the identification library offers no pose selection')
+    from fivebar_calibration.procedure import _optimal_selector
+    select = _optimal_selector(cfg.Settings(mode='displacement', param_set='home+lengths'))
     plan = sp.make_plan(sp.PlanSpec(kind='optimal', grid_size=8, optimal_count=16),
                         select_optimal=select)
     assert plan.size == 16 and plan.description == '16 optimal points of the grid 8x8 +-25 mm'

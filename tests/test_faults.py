@@ -5,9 +5,12 @@ refused, ``~/result``, the node's log and the exit code of ``calibrate --client`
 keeps the parameters it had, the sweep rows measured so far are on disk, and every node that was
 not killed keeps running and calibrates again afterwards (the ``again`` step of each test).
 
-Cases covered elsewhere and extended here (see the table in docs/FAULTS.md):
-7 (a second ``~/start``) and 8 (``~/cancel``) in test_calib_e2e.py, 6 (parameter writes) and 12
-(a truncated file) in test_driver_ros.py, 9 (an unreachable grid) in test_calib_e2e.py.
+Only the cases that need real processes are here: a process killed (2, 3, 4), Ctrl-C (8),
+messages on the wire (5), a file at the driver's start (12), the graph (13). The cases whose
+cause is inside the procedure (1 beam break, 6 a write during a run, 7 a second start, 9 an
+unreachable plan, 10 the index-risk warning, 11 a plan that cannot identify) run in-process
+against the fake rig: tests/test_procedure.py and tests/test_calibration_node_fake.py; the
+driver's own refusals (6, 10) in test_driver_ros.py. See the table in docs/FAULTS.md.
 
 Fast rig (time_scale 200, 500 Hz), small grids; mid-sweep faults wait for the progress topic to
 show point k (or k rows on disk), never for a time.
@@ -26,16 +29,23 @@ import numpy as np
 import pytest
 import yaml
 from geometry_msgs.msg import PointStamped
-from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from rig import (
+    NOMINAL_HOME,
+    NOMINAL_LENGTHS,
+    TRUTH,
+    Calibration,
+    Client,
+    current_csv,
+    data_rows,
+    driver_args,
+    interferometer_args,
+    start_rig,
+)
+from rosutil import executable, wait_until
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fivebar_interfaces_py import conversions, names, qos
-from rig import (NOMINAL_HOME, NOMINAL_LENGTHS, TRUTH, Calibration, Client, current_csv,
-                 data_rows, driver_args, interferometer_args, start_rig)
-from rosutil import executable, wait_until
 
 pytestmark = pytest.mark.ros
 
@@ -106,6 +116,16 @@ def assert_failed(cal: Calibration, cli: Client, run: str, reason: str | tuple[s
     return result
 
 
+def started_run(spawn, ros, ros_domain, tmp_path, **rig):
+    """The rig (SWEEP settings) with a run started by ``calibrate --client``:
+    (out folder, procs, Calibration, Client, run id)."""
+    out = tmp_path / 'out'
+    procs = start_rig(spawn, out=out, cal_extra=SWEEP, **rig)
+    cal = Calibration(ros)
+    cli = client(ros_domain, tmp_path)
+    return out, procs, cal, cli, run_of(cli)
+
+
 def again(cal: Calibration, settings: dict | None = None) -> dict:
     """The rig calibrates again after the fault (a small sweep unless ``settings`` say)."""
     for r in cal.ros.set_parameters(cal.node, AGAIN if settings is None else settings):
@@ -116,45 +136,11 @@ def again(cal: Calibration, settings: dict | None = None) -> dict:
     return result
 
 
-# -- 1 beam interrupted -------------------------------------------------------------------------
-
-@pytest.mark.parametrize('rezero', [False, True], ids=['interrupted', 'interrupted-and-rezeroed'])
-def test_1_beam_interrupted_mid_sweep_fails_and_never_mixes_readings(
-        spawn, ros, ros_domain, tmp_path, rezero):
-    """Documented choice: the run fails with the reason; it does not re-zero and go on."""
-    out = tmp_path / 'out'
-    procs = start_rig(spawn, out=out, cal_extra=SWEEP)
-    cal = Calibration(ros)
-    interrupt = trigger(ros, f'{cal.interferometer}/interrupt_beam')
-    zero = trigger(ros, f'{cal.interferometer}/zero')
-    cli = client(ros_domain, tmp_path)
-    run = run_of(cli)
-    cal.wait_point(3)
-    at_break = cal.point()
-    answer_of(ros, interrupt.call_async(Trigger.Request()), 'interrupt_beam')
-    if rezero:   # someone else zeroes at once: the readings go on, from another zero
-        assert answer_of(ros, zero.call_async(Trigger.Request()), 'zero').success
-    result = assert_failed(cal, cli, run, 'calibration stopped' if rezero else 'beam interrupted',
-                           list(procs), rows=3)
-    assert 'readings after a break cannot be related' in result['message'] or \
-        're-zeroed during the sweep' in result['message'] or \
-        'readings would mix two zeros' in result['message']
-    # nothing measured after the break went into a row: the rows end at the point in progress
-    assert data_rows(result['files']['sweep_csv']) <= at_break + 1
-    assert 'identified' not in result
-    assert not (out / 'calibration.yaml').exists()
-    again(cal)   # the next run zeroes again at home
-
-
 # -- 2 interferometer killed --------------------------------------------------------------------
 
 def test_2_interferometer_killed_mid_sweep_times_out_with_a_clear_failure(
         spawn, ros, ros_domain, tmp_path):
-    out = tmp_path / 'out'
-    procs = start_rig(spawn, out=out, cal_extra=SWEEP)
-    cal = Calibration(ros)
-    cli = client(ros_domain, tmp_path)
-    run = run_of(cli)
+    _, procs, cal, cli, run = started_run(spawn, ros, ros_domain, tmp_path)
     cal.wait_point(3)
     procs.interferometer.kill()
     result = assert_failed(cal, cli, run, f'no samples from {cal.interferometer}',
@@ -200,11 +186,7 @@ def test_3_driver_killed_mid_sweep_fails_and_a_restarted_driver_loads_the_last_g
 
 def test_4_calibration_node_killed_mid_sweep_leaves_the_driver_holding_and_a_readable_csv(
         spawn, ros, ros_domain, tmp_path):
-    out = tmp_path / 'out'
-    procs = start_rig(spawn, out=out, cal_extra=SWEEP)
-    cal = Calibration(ros)
-    cli = client(ros_domain, tmp_path)
-    run = run_of(cli)
+    out, procs, cal, cli, run = started_run(spawn, ros, ros_domain, tmp_path)
     csv = wait_until(lambda: current_csv(out), 30, 'the sweep file')
     wait_until(lambda: data_rows(csv) >= 6, 60, '6 rows in the sweep file')
     procs.calibration.kill()
@@ -300,104 +282,6 @@ def test_5_nan_inf_and_absurd_values_are_rejected_counted_reported_and_never_fit
     assert sum(clean['rejected_messages'].values()) == 0, clean['rejected_messages']
 
 
-# -- 6 parameter writes to the driver -----------------------------------------------------------
-
-def _set_typed(ros, node: str, name: str, value: ParameterValue):
-    """One write as ``ros2 param set NODE NAME VALUE`` sends it (the CLI types the value from
-    its YAML text and prints the reason of a refusal)."""
-    req = SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)])
-    return ros.call(SetParameters, f'{node}/set_parameters', req, resend=1.0).results[0]
-
-
-def test_6_parameter_writes_are_refused_with_their_reason_and_a_write_during_a_run_stops_it(
-        spawn, ros, ros_domain, tmp_path):
-    """Wrong type, length, NaN, out of bounds: refused, unchanged. While moving: refused (also
-    test_driver_ros.py::test_parameter_writes_good_bad_atomic_and_while_moving with a slow
-    move). A valid write between two moves of a run is the driver's to accept: the run sees
-    the change and stops, because its joint increments would mix two models."""
-    out = tmp_path / 'out'
-    procs = start_rig(spawn, out=out, cal_extra=SWEEP)
-    cal = Calibration(ros)
-    ros.wait(lambda: cal.status, 30, 'the driver status')
-    T = ParameterType
-    bad = [  # ros2 param set /fivebar_driver home_position <text>: what it sends
-        (names.P_HOME_POSITION, ParameterValue(type=T.PARAMETER_STRING, string_value='east'),
-         'Wrong parameter type'),                                              # east
-        (names.P_HOME_POSITION, ParameterValue(type=T.PARAMETER_INTEGER_ARRAY,
-                                               integer_array_value=[1, 2]),
-         'Wrong parameter type'),                                              # "[1, 2]"
-        (names.P_HOME_POSITION, ParameterValue(type=T.PARAMETER_DOUBLE_ARRAY,
-                                               double_array_value=[0.7]),
-         'home_position must be double[2], got 1 values'),                     # "[0.7]"
-        (names.P_LINK_LENGTHS, ParameterValue(type=T.PARAMETER_DOUBLE_ARRAY,
-                                              double_array_value=[0.025, 0.07, 0.1, 0.1]),
-         'link_lengths must be double[3], got 4 values'),
-        (names.P_HOME_POSITION, ParameterValue(type=T.PARAMETER_DOUBLE_ARRAY,
-                                               double_array_value=[0.7, math.nan]),
-         'home_position must be finite'),                                      # "[0.7, .nan]"
-        (names.P_HOME_POSITION, ParameterValue(type=T.PARAMETER_DOUBLE_ARRAY,
-                                               double_array_value=[0.3, 2.44]),
-         'more than the bound 0.2 rad'),
-        (names.P_LINK_LENGTHS, ParameterValue(type=T.PARAMETER_DOUBLE_ARRAY,
-                                              double_array_value=[0.025, 0.07, 0.11]),
-         'link_lengths l2 = 0.11 m'),
-    ]
-    for name, v, text in bad:
-        r = _set_typed(ros, cal.driver, name, v)
-        assert not r.successful and text in r.reason, (name, v, r.reason)
-        assert '\n' not in r.reason
-    assert cal.driver_params() == NOMINAL
-
-    # a valid write in the middle of a run
-    cli = client(ros_domain, tmp_path)
-    run = run_of(cli)
-    cal.wait_point(3)
-    tried = []
-    while True:
-        r, = ros.set_parameters(cal.driver, {names.P_HOME_POSITION: [0.70, 2.44]})
-        if r.successful:
-            break
-        # only ever refused because the robot was moving at that instant
-        assert r.reason == 'cannot change home_position now: moving: wait until idle or ' \
-            'call ~/stop', r.reason
-        tried.append(r.reason)
-        assert len(tried) < 50
-    assert_failed(cal, cli, run, f'the parameters of {cal.driver} changed during the run',
-                  list(procs), before={names.P_HOME_POSITION: [0.70, 2.44],
-                                       names.P_LINK_LENGTHS: NOMINAL_LENGTHS}, rows=3)
-    r, = ros.set_parameters(cal.driver, {names.P_HOME_POSITION: NOMINAL_HOME})
-    assert r.successful, r.reason
-    again(cal)
-
-
-# -- 7 a second start ---------------------------------------------------------------------------
-
-def test_7_a_second_start_while_running_is_refused_and_the_running_one_is_unaffected(
-        spawn, ros, ros_domain, tmp_path):
-    """Also in test_calib_e2e.py (good path); here through the CLI and the log too."""
-    out = tmp_path / 'out'
-    procs = start_rig(spawn, out=out, cal_extra=(*SWEEP, '-p', 'grid_size:=6'))
-    cal = Calibration(ros)
-    first = cal.start()
-    assert first.success, first.message
-    run = cal.run_id(first)
-    cal.wait_point(2)
-    cli = client(ros_domain, tmp_path)
-    code, _, err = cli.wait()
-    assert code == 1 and 'calibrate: already running: sweeping, point' in err, (code, err)
-    second = cal.start()
-    assert not second.success and second.message.startswith('already running: sweeping')
-    procs.calibration.wait_for_log('start refused: already running')
-    result = cal.result(run)
-    assert result['success'] and result['adopted'], result['message']
-    true_home = TRUTH['paper_experiment'][0]
-    assert np.abs(np.subtract(cal.driver_params()[names.P_HOME_POSITION], true_home)).max() \
-        < 2e-3
-    assert data_rows(result['files']['sweep_csv']) == 36
-    for p in procs:
-        assert p.alive() and 'Traceback' not in p.log()
-    again(cal)
-
 
 # -- 8 cancel -----------------------------------------------------------------------------------
 
@@ -429,83 +313,6 @@ def test_8_ctrl_c_on_the_cli_cancels_stops_the_robot_adopts_nothing_and_the_node
         assert p.alive() and 'Traceback' not in p.log()
     again(cal)
 
-
-# -- 9 unreachable and near-singular points -----------------------------------------------------
-
-def test_9_unreachable_and_near_singular_points_are_refused_before_motion_by_name(
-        spawn, ros, ros_domain, tmp_path):
-    """An unreachable grid through ``calibrate --once``: test_calib_e2e.py."""
-    out = tmp_path / 'out'
-    procs = start_rig(spawn, out=out, cal_extra=('-p', 'plots:=false'))
-    cal = Calibration(ros)
-    plan = {'plan': 'list', 'points': [0.0, 0.12, 0.0, 0.1681, 0.0, 0.3, 0.01, 0.12]}
-    for r in ros.set_parameters(cal.node, plan):
-        assert r.successful, r.reason
-    reason = ('2 of 4 planned points cannot be visited: point 1 (0.000000, 0.168100) m: near an '
-              'inverse-kinematics (leg) singularity; point 2 (0.000000, 0.300000) m: out of '
-              'reach')
-    cli = client(ros_domain, tmp_path)
-    code, _, err = cli.wait()
-    assert code == 1 and reason in err, err
-    answer = cal.start()
-    assert not answer.success and reason in answer.message
-    result = cal.last_result()
-    assert result['state'] == 'failed' and reason in result['message']
-    procs.calibration.wait_for_log(reason)
-    ros.wait(lambda: cal.status, 10, 'the driver status')
-    assert cal.driver_state() == 'unhomed'   # before any motion: not even homed
-    assert cal.driver_params() == NOMINAL
-    assert not (out / 'runs').exists() or current_csv(out) is None
-    for p in procs:
-        assert p.alive() and 'Traceback' not in p.log()
-    again(cal, {'plan': 'grid', **AGAIN})
-
-
-# -- 10 index-slip risk -------------------------------------------------------------------------
-
-def test_10_homing_near_an_index_is_refused_or_warned_and_visible_in_the_result(
-        spawn, ros, ros_domain, tmp_path):
-    out = tmp_path / 'out'
-    procs = start_rig(spawn, profile='switch_near_index', out=out,
-                      cal_extra=('-p', 'plots:=false'))
-    cal = Calibration(ros)
-    cli = client(ros_domain, tmp_path)
-    run = run_of(cli)
-    result = assert_failed(cal, cli, run, 'driver refused homing: index-slip risk on motor_1',
-                           list(procs))
-    assert current_csv(out) is None or data_rows(current_csv(out)) == 0
-    values = cal.driver_values()
-    assert values['state'] == 'unhomed' and values['index_risk'] == 'true'
-    assert 'identified' not in result
-    # refuse_index_risk false: homes with a warning, which the result carries
-    r, = ros.set_parameters(cal.driver, {names.P_REFUSE_INDEX_RISK: False})
-    assert r.successful, r.reason
-    ok = again(cal)
-    assert 'WARNING index-slip risk on motor_1' in ok['homing']
-    assert any('index-slip risk' in w for w in ok['warnings']), ok['warnings']
-
-
-# -- 11 not identifiable ------------------------------------------------------------------------
-
-def test_11_lengths_from_too_few_points_are_refused_and_nothing_is_adopted(
-        spawn, ros, ros_domain, tmp_path):
-    out = tmp_path / 'out'
-    procs = start_rig(spawn, out=out, cal_extra=('-p', 'plots:=false', '-p',
-                                                 'samples_per_point:=5'))
-    cal = Calibration(ros)
-    plan = {'plan': 'list', 'points': [0.0, 0.12, 0.01, 0.11, -0.01, 0.125],
-            'param_set': 'home+lengths'}
-    for r in ros.set_parameters(cal.node, plan):
-        assert r.successful, r.reason
-    cli = client(ros_domain, tmp_path)
-    run = run_of(cli)
-    result = assert_failed(cal, cli, run, 'identification failed: refused: too few points for '
-                           'home+lengths: 3 points', list(procs), rows=3)
-    assert 'free fewer parameters' in result['message']
-    assert not (out / 'calibration.yaml').exists()
-    mine = ros.get_parameters(cal.node, [names.P_CAL_ID_HOME])
-    assert len(mine[names.P_CAL_ID_HOME]) == 0   # no identified values published
-    again(cal, {'plan': 'grid', **AGAIN})
 
 
 # -- 12 malformed calibration file at driver start ----------------------------------------------

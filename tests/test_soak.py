@@ -10,7 +10,6 @@ the identification library) to the last and must stay within 10 %.
 from __future__ import annotations
 
 import pytest
-
 from rig import SOAK_CALIBRATION, SOAK_MAX_GROWTH, SOAK_RATE, Calibration, soak, start_rig
 
 pytestmark = pytest.mark.ros

@@ -10,108 +10,101 @@ Defaults here equal src/fivebar_calibration/config/calibration.yaml (a test keep
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
-from typing import Any, Mapping, Sequence
+from typing import Any
 
+from fivebar_calibration.identification import methods, param_sets
 from fivebar_calibration.sweep_plan import PLAN_KINDS, PlanSpec
 from fivebar_interfaces_py import names
+from fivebar_interfaces_py.param_spec import ParamSpec
 
-METHODS = ('nlr', 'iterative', 'both')
-PARAM_SETS = ('home', 'home+lengths', 'extended')
-
-
-@dataclass(frozen=True)
-class Spec:
-    """One parameter: default (its type is the parameter's), unit, description, limits."""
-
-    default: Any
-    unit: str
-    description: str
-    lo: float | None = None
-    hi: float | None = None
-    choices: Sequence[str] = ()
-    read_only: bool = False
-    length: Sequence[int] = ()   # allowed lengths of an array parameter ((): any)
-    output: bool = False         # written by the node itself; writes from outside are refused
+#: Parameters written by the node itself (the identified values): writes from outside are refused.
+OUTPUTS: set[str] = set()
 
 
-PARAMETERS: dict[str, Spec] = {
-    names.P_CAL_PLAN: Spec('grid', '', 'sweep points: grid (n x n around the home point), '
+def _spec(name: str, default: Any, unit: str, description: str, lo: float | None = None,
+          hi: float | None = None, *, choices: Sequence[str] = (), read_only: bool = False,
+          length: Sequence[int] = (), output: bool = False) -> ParamSpec:
+    if output:
+        OUTPUTS.add(name)
+    bounds = None if lo is None or hi is None else (float(lo), float(hi))
+    return ParamSpec(name, default, description, unit, bounds, read_only, tuple(choices),
+                     tuple(length))
+
+
+_SPECS = (
+    _spec(names.P_CAL_PLAN, 'grid', '', 'sweep points: grid (n x n around the home point), '
                            'list (points), optimal (optimal_count of the grid, pose selection)',
                            choices=PLAN_KINDS),
-    names.P_CAL_GRID_SIZE: Spec(7, 'points per side', 'grid points per side (n x n)', 1, 50),
-    names.P_CAL_HALF_WIDTH: Spec(0.025, 'm', 'half width of the square grid', 1e-4, 0.2),
-    names.P_CAL_GRID_CENTER: Spec([], 'm', 'grid centre x, y in fivebar_base; [] = nominal home '
+    _spec(names.P_CAL_GRID_SIZE, 7, 'points per side', 'grid points per side (n x n)', 2, 50),
+    _spec(names.P_CAL_HALF_WIDTH, 0.025, 'm', 'half width of the square grid', 1e-4, 0.2),
+    _spec(names.P_CAL_GRID_CENTER, [], 'm', 'grid centre x, y in fivebar_base; [] = nominal home '
                                   'point', length=(0, 2)),
-    names.P_CAL_POINTS: Spec([], 'm', 'plan "list": flat x0, y0, x1, y1, ... in fivebar_base'),
-    names.P_CAL_OPTIMAL_COUNT: Spec(16, 'points', 'plan "optimal": points chosen of the grid',
+    _spec(names.P_CAL_POINTS, [], 'm', 'plan "list": flat x0, y0, x1, y1, ... in fivebar_base'),
+    _spec(names.P_CAL_OPTIMAL_COUNT, 16, 'points', 'plan "optimal": points chosen of the grid',
                                     1, 2500),
-    names.P_CAL_SAMPLES: Spec(50, 'samples', 'valid interferometer samples averaged per point',
+    _spec(names.P_CAL_SAMPLES, 50, 'samples', 'valid interferometer samples averaged per point',
                               1, 100000),
-    names.P_CAL_OUTLIER_K: Spec(5.0, 'robust sigmas', 'MAD outlier test per axis (0 = off)', 0.0,
+    _spec(names.P_CAL_OUTLIER_K, 5.0, 'robust sigmas', 'MAD outlier test per axis (0 = off)', 0.0,
                                 1e3),
-    names.P_CAL_MAX_READING: Spec(1.0, 'm', 'readings larger than this in magnitude are '
+    _spec(names.P_CAL_MAX_READING, 1.0, 'm', 'readings larger than this in magnitude are '
                                   'implausible and dropped', 1e-6, 1e3),
-    names.P_CAL_SETTLE_TIME: Spec(0.2, 's', 'wait after arrival before sampling, in robot time '
+    _spec(names.P_CAL_SETTLE_TIME, 0.2, 's', 'wait after arrival before sampling, in robot time '
                                   "(divided by the driver's time_scale when it has one)", 0.0,
                                   60.0),
-    names.P_CAL_SENSOR_LATENCY: Spec(0.0, 's', 'extra wall time after settling before '
+    _spec(names.P_CAL_SENSOR_LATENCY, 0.0, 's', 'extra wall time after settling before '
                                      'samples count; 0 when the sensor stamps each sample with '
                                      'the instant it measured (the simulated interferometer '
                                      'does), more for a sensor whose stamps lag', 0.0, 10.0),
-    names.P_CAL_POINT_TIMEOUT: Spec(30.0, 's', 'wall time allowed per point (move, settle, '
+    _spec(names.P_CAL_POINT_TIMEOUT, 30.0, 's', 'wall time allowed per point (move, settle, '
                                     'samples) before the calibration fails', 0.01, 3600.0),
-    names.P_CAL_SAMPLE_TIMEOUT: Spec(1.0, 's', 'wall time without a valid sample before the '
+    _spec(names.P_CAL_SAMPLE_TIMEOUT, 1.0, 's', 'wall time without a valid sample before the '
                                      'interferometer counts as lost', 0.01, 600.0),
-    names.P_CAL_HOME_TIMEOUT: Spec(120.0, 's', 'wall time allowed for the driver to home', 0.1,
+    _spec(names.P_CAL_HOME_TIMEOUT, 120.0, 's', 'wall time allowed for the driver to home', 0.1,
                                    3600.0),
-    names.P_CAL_SERVICE_TIMEOUT: Spec(5.0, 's', 'wall time allowed for a service answer', 0.01,
+    _spec(names.P_CAL_SERVICE_TIMEOUT, 5.0, 's', 'wall time allowed for a service answer', 0.01,
                                       600.0),
-    names.P_CAL_DISCOVERY_TIMEOUT: Spec(3.0, 's', 'wall time allowed to find the driver and '
+    _spec(names.P_CAL_DISCOVERY_TIMEOUT, 3.0, 's', 'wall time allowed to find the driver and '
                                         'the interferometer when a calibration starts', 0.0,
                                         600.0),
-    names.P_CAL_ARRIVAL_TOL: Spec(1e-5, 'rad', 'arrival: joint_states within this of the target '
+    _spec(names.P_CAL_ARRIVAL_TOL, 1e-5, 'rad', 'arrival: joint_states within this of the target '
                                   '(at least 1.5 encoder counts) and velocity 0', 1e-9, 0.1),
-    names.P_CAL_SINGULARITY_MARGIN: Spec(0.1, '|sin|', 'plan check: points closer to a '
+    _spec(names.P_CAL_SINGULARITY_MARGIN, 0.1, '|sin|', 'plan check: points closer to a '
                                          "singularity are refused (the driver's margin when "
                                          'larger)', 0.0, 1.0),
-    names.P_CAL_METHOD: Spec('nlr', '', 'identification method: nlr (regression), iterative '
-                             '(paper III.A), both (adopts nlr)', choices=METHODS),
-    names.P_CAL_PARAM_SET: Spec('home+lengths', '', 'identified parameters: home, home+lengths '
-                                '(e, l1, l2), extended (a length per link, frame rotation)',
-                                choices=PARAM_SETS),
-    names.P_CAL_ROBUST: Spec(False, '', 'robust loss in the regression (outliers)'),
-    names.P_CAL_WEIGHTED: Spec(True, '', 'weight rows by their measured sample std'),
-    names.P_CAL_MODE: Spec('displacement', '', 'measurement model; must match the '
+    _spec(names.P_CAL_METHOD, methods.DEFAULT_METHOD, '', 'identification method: '
+                             + methods.help_text(), choices=methods.METHODS),
+    _spec(names.P_CAL_PARAM_SET, param_sets.DEFAULT, '', 'identified parameters: ' + '; '.join(
+        f'{n}: {s.description}' for n, s in param_sets.PARAM_SETS.items()),
+        choices=tuple(param_sets.NAMES)),
+    _spec(names.P_CAL_ROBUST, False, '', 'robust loss in the regression (outliers)'),
+    _spec(names.P_CAL_WEIGHTED, True, '', 'weight rows by their measured sample std'),
+    _spec(names.P_CAL_MODE, 'displacement', '', 'measurement model; must match the '
                            "interferometer's mode", choices=names.MODES),
-    names.P_CAL_ADOPT: Spec(True, '', 'set the identified values on the driver (atomically)'),
-    names.P_CAL_VERIFY: Spec(True, '', 'measure held-out points before and after adoption'),
-    names.P_CAL_VERIFY_POINTS: Spec(9, 'points', 'held-out points at grid cell centres (0 = '
+    _spec(names.P_CAL_ADOPT, True, '', 'set the identified values on the driver (atomically)'),
+    _spec(names.P_CAL_VERIFY, True, '', 'measure held-out points before and after adoption'),
+    _spec(names.P_CAL_VERIFY_POINTS, 9, 'points', 'held-out points at grid cell centres (0 = '
                                     'none)', 0, 2500),
-    names.P_CAL_VERIFY_LIST: Spec([], 'm', 'explicit held-out points, flat x0, y0, ... '
+    _spec(names.P_CAL_VERIFY_LIST, [], 'm', 'explicit held-out points, flat x0, y0, ... '
                                   '(overrides verify_points)'),
-    names.P_CAL_OUTPUT_DIR: Spec('', 'path', 'output folder; "" = $ROS_HOME/fivebar_calibration'
+    _spec(names.P_CAL_OUTPUT_DIR, '', 'path', 'output folder; "" = $ROS_HOME/fivebar_calibration'
                                  '[/namespace] (ROS_HOME defaults to ~/.ros)'),
-    names.P_CAL_PLOTS: Spec(True, '', 'write the PNG plots after a successful run'),
-    names.P_CAL_DRIVER_NODE: Spec(names.DRIVER_NODE, 'node name', 'the driver, relative to this '
+    _spec(names.P_CAL_PLOTS, True, '', 'write the PNG plots after a successful run'),
+    _spec(names.P_CAL_DRIVER_NODE, names.DRIVER_NODE, 'node name', 'the driver, relative to this '
                                   "node's namespace or absolute", read_only=True),
-    names.P_CAL_INTERFEROMETER_NODE: Spec(names.INTERFEROMETER_NODE, 'node name',
+    _spec(names.P_CAL_INTERFEROMETER_NODE, names.INTERFEROMETER_NODE, 'node name',
                                           "the interferometer, relative to this node's "
                                           'namespace or absolute', read_only=True),
-    names.P_CAL_ID_HOME: Spec([], 'rad', 'output: identified home_position (theta10, theta20)',
+    _spec(names.P_CAL_ID_HOME, [], 'rad', 'output: identified home_position (theta10, theta20)',
                               output=True),
-    names.P_CAL_ID_LENGTHS: Spec([], 'm', 'output: identified link_lengths (e, l1, l2)',
+    _spec(names.P_CAL_ID_LENGTHS, [], 'm', 'output: identified link_lengths (e, l1, l2)',
                                  output=True),
-    names.P_CAL_ID_LENGTHS_EXT: Spec([], 'm', 'output: identified link_lengths_extended (e, l11, '
+    _spec(names.P_CAL_ID_LENGTHS_EXT, [], 'm', 'output: identified link_lengths_extended (e, l11, '
                                      'l12, l21, l22), [] unless param_set is extended',
                                      output=True),
-}
-
-
-def description(spec: Spec) -> str:
-    unit = f' [{spec.unit}]' if spec.unit else ''
-    choices = f' (one of: {", ".join(spec.choices)})' if spec.choices else ''
-    return spec.description + unit + choices
+)
+PARAMETERS: dict[str, ParamSpec] = {s.name: s for s in _SPECS}
 
 
 def check(name: str, value: Any) -> str | None:
@@ -152,9 +145,9 @@ def check(name: str, value: Any) -> str | None:
             return f'{name} needs x, y pairs, got {len(values)} values'
         return None
     # compared as given: an int against the float limits is exact and never overflows
-    if spec.lo is not None and value < spec.lo or spec.hi is not None and value > spec.hi:
-        return (f'{name} must be in [{spec.lo:g}, {spec.hi:g}] {spec.unit}, got '
-                f'{_show(value)}').rstrip()
+    lo, hi = spec.range or (None, None)
+    if lo is not None and value < lo or hi is not None and value > hi:
+        return f'{name} must be in [{lo:g}, {hi:g}] {spec.unit}, got {_show(value)}'.rstrip()
     return None
 
 
@@ -185,8 +178,8 @@ class Settings:
     discovery_timeout: float = 3.0
     arrival_tolerance: float = 1e-5
     singularity_margin: float = 0.1
-    method: str = 'nlr'
-    param_set: str = 'home+lengths'
+    method: str = methods.DEFAULT_METHOD
+    param_set: str = param_sets.DEFAULT
     robust: bool = False
     weighted: bool = True
     mode: str = 'displacement'
@@ -202,7 +195,7 @@ class Settings:
     @classmethod
     def from_params(cls, values: Mapping[str, Any]) -> Settings:
         known = {f.name for f in fields(cls)}
-        kw = {}
+        kw: dict[str, Any] = {}
         for name, value in values.items():
             attr = ATTRIBUTE.get(name, name)
             if attr in known:

@@ -1,0 +1,624 @@
+"""The calibration procedure: plan, check, home, zero, sweep, verify, identify, adopt, persist.
+
+Pure Python (no rclpy): it talks to the robot and its sensor only through ``rig_port.RigPort``,
+reports progress through a callback and stops on the run's cancel event. The calibration node
+runs it in a thread over ``ros_rig.RosRig``; the tests run it in-process over a fake rig.
+
+A run (``Procedure.run``):
+
+1. preparing: describe the rig (driver and sensor found, free, same measurement mode), make the
+   plan and check every point for reach and singularity with the nominal model, check that the
+   plan can identify the chosen parameter set; refusals here move nothing (the ``~/start``
+   answer, given through ``on_prepared``);
+2. homing, then zeroing the sensor at home (and, in displacement mode, a reading of 0 there);
+3. sweeping: per point command home_position + ΔQ_d (paper eq. 7), wait at rest, settle,
+   average the samples, append the row to the sweep CSV at once (flushed and fsynced);
+4. verify_before: the held-out points through the driver's own model (``target_pose``);
+5. identifying, from the file as the offline tool would;
+6. adopting: all the values at once (``set_geometry``), read back, seen in the driver's status;
+7. verifying: the held-out points again with the adopted model;
+8. persisting: calibration.yaml, report, plots, ``latest``.
+
+Every run ends in a final state (done, failed, cancelled) whatever happens inside it, with a
+``report.json`` and ``report.md`` in its folder when it got one. Any failure or cancel after
+adoption gives the driver its previous values back (``rolled_back``). A cancel that arrives
+once persisting began no longer stops the run: it completes, and says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+
+from fivebar_calibration import persist, run_record, sampling, sweep_plan
+from fivebar_calibration import settings as cfg
+from fivebar_calibration.rig_port import (
+    ADOPTING,
+    CANCELLED,
+    DONE,
+    FAILED,
+    HOMING,
+    IDENTIFYING,
+    PERSISTING,
+    PREPARING,
+    SWEEPING,
+    VERIFY_BEFORE,
+    VERIFYING,
+    ZEROING,
+    BeamBreakError,
+    CancelledError,
+    RefusedError,
+    RigInfo,
+    RigPort,
+    RunError,
+    SampleSpec,
+    Waits,
+)
+from fivebar_calibration.sweep_csv import SweepWriter, make_meta, read_sweep
+from fivebar_interfaces_py import kinematics, names
+from fivebar_interfaces_py.kinematics import FiveBarParams
+
+#: Largest reading (m) at home right after zeroing (displacement mode) that is still zero.
+ZERO_CHECK = 1e-4
+#: Times a point is sampled again when its reading did not follow the robot.
+FOLLOW_RETRIES = 2
+#: Wall time (s) the homing and zeroing add to the ETA before the first point is measured.
+ETA_OVERHEAD = 1.0
+
+__all__ = ['Procedure', 'Run', 'BeamBreakError', 'CancelledError', 'RefusedError', 'RunError']
+
+
+@dataclass
+class Run:
+    """One calibration run: what it is doing and what it found so far."""
+
+    settings: cfg.Settings
+    stamp: str
+    started: str
+    t0: float = field(default_factory=time.monotonic)
+    cancel: threading.Event = field(default_factory=threading.Event)
+    answer: tuple[bool, str] = (False, 'not prepared')
+    state: str = PREPARING
+    point: int = 0
+    total: int = 0
+    eta: float = math.nan
+    rig: RigInfo | None = None
+    plan: sweep_plan.SweepPlan | None = None
+    out_dir: Path | None = None
+    run_dir: Path | None = None
+    moved: bool = False
+    adopted: bool = False
+    rolled_back: bool = False
+    interrupted_in: str | None = None    # the state a cancel found
+    final: bool = False                  # past the point where a cancel stops the run
+    rows_on_disk: int = 0
+    warnings: list = field(default_factory=list)
+    timing: dict = field(default_factory=dict)
+    point_times: list = field(default_factory=list)
+    rejected: dict = field(default_factory=lambda: {'nonfinite': 0, 'implausible': 0,
+                                                    'outliers': 0})
+    rejected_messages: dict = field(default_factory=dict)
+    last_reading: tuple | None = None   # (increments rad, reading m) of the last point
+    result: dict = field(default_factory=dict)
+
+    # the run's rig, plan and folders once preparing found them (every stage after it)
+    @property
+    def described(self) -> RigInfo:
+        return _known(self.rig, 'rig')
+
+    @property
+    def planned(self) -> sweep_plan.SweepPlan:
+        return _known(self.plan, 'plan')
+
+    @property
+    def folder(self) -> Path:
+        return _known(self.run_dir, 'run folder')
+
+    @property
+    def base(self) -> Path:
+        return _known(self.out_dir, 'output folder')
+
+    def request_cancel(self) -> bool:
+        """Ask the run to stop; False when it is past stopping (persisting: it completes)."""
+        if self.interrupted_in is None:
+            self.interrupted_in = self.state
+        self.cancel.set()
+        return not self.final
+
+
+T = TypeVar('T')
+
+
+def _known(value: T | None, what: str) -> T:
+    if value is None:
+        raise RuntimeError(f'the {what} is not known before the run is prepared')
+    return value
+
+
+Progress = Callable[[Run, str, str, bool], None]   # run, state, message, throttle
+Log = Callable[[str, str], None]                   # level ('info', 'warn', 'error'), text
+
+
+class Procedure:
+    """One calibration run over a ``RigPort``; see the module docstring."""
+
+    def __init__(self, port: RigPort, run: Run, *, node: str, namespace: str = '/',
+                 progress: Progress | None = None, log: Log | None = None,
+                 on_prepared: Callable[[Run], None] | None = None,
+                 on_identified: Callable[[dict[str, list[float]]], None] | None = None) -> None:
+        self.port, self.run, self.node, self.namespace = port, run, node, namespace
+        self._progress_cb = progress or (lambda *_: None)
+        self._log = log or (lambda *_: None)
+        self._on_prepared = on_prepared or (lambda _run: None)
+        self._on_identified = on_identified or (lambda _values: None)
+        s = run.settings
+        self.waits = Waits(run.cancel, s.discovery_timeout, s.service_timeout, s.home_timeout,
+                           s.point_timeout, s.sample_timeout)
+
+    # -- the whole run -------------------------------------------------------------------------
+    def run_all(self) -> dict[str, Any]:
+        """Run to a final state; the result (also in report.json). Never raises."""
+        run = self.run
+        try:
+            self.port.open(self.waits)
+            try:
+                self._prepared_or_refused()
+                self._execute()
+            except CancelledError:
+                self._abort(CANCELLED, self._cancel_text())
+            except RefusedError as exc:
+                self._abort(FAILED, f'refused: {exc}')
+            except RunError as exc:
+                self._abort(FAILED, str(exc) or type(exc).__name__)
+        except Exception as exc:  # a bug ends the run as a failure with its reason, never wedges
+            self._log('debug', traceback.format_exc())
+            self._abort_anyway(f'internal error: {type(exc).__name__}: {exc}')
+        finally:
+            try:
+                self.port.close()
+            except Exception as exc:  # the run's outcome stands; the port's trouble is logged
+                self._log('warn', f'closing the rig connection: {exc}')
+            if not run.answer[0] and run.state in (FAILED, CANCELLED) and \
+                    run.answer[1] == 'not prepared':
+                run.answer = (False, run.result.get('message', 'failed'))
+            self._on_prepared(run)
+        return run.result
+
+    def _abort_anyway(self, message: str) -> None:
+        """``_abort``, and when even that fails a bare final state: the run always ends."""
+        try:
+            self._abort(FAILED, message)
+        except Exception as exc:
+            self._log('debug', traceback.format_exc())
+            run = self.run
+            run.state = FAILED
+            run.result['message'] = f'{message}; and while ending: {type(exc).__name__}: {exc}'
+            run.result['_final'] = {'success': False, 'state': FAILED, 'run': run.stamp,
+                                    'message': run.result['message'],
+                                    'adopted': run.adopted, 'rolled_back': run.rolled_back,
+                                    'cancel_requested': run.cancel.is_set(),
+                                    'interrupted_in': run.interrupted_in,
+                                    'run_dir': str(run.run_dir or ''), 'rows': run.rows_on_disk}
+
+    def _cancel_text(self) -> str:
+        run = self.run
+        where = run.interrupted_in or run.state
+        return (f'cancelled by request during {where}, after {run.point} of {run.total} '
+                'points; nothing adopted')
+
+    def _prepared_or_refused(self) -> None:
+        run = self.run
+        self._progress(PREPARING, 'checking the rig and the plan')
+        try:
+            self._prepare()
+        except CancelledError:
+            run.answer = (False, 'cancelled before the run started')
+            raise
+        except RunError as exc:
+            run.answer = (False, str(exc))
+            raise RefusedError(str(exc)) from None
+        n_verify = run.planned.verify_points.shape[0] if run.settings.adopt else 0
+        run.answer = (True, f'started run {run.stamp}: {run.planned.size} points '
+                            f'({run.planned.description}), {n_verify} held-out points; '
+                            f'output {run.run_dir}')
+        self._log('info', run.answer[1])
+        self._on_prepared(run)
+
+    # -- preparing -----------------------------------------------------------------------------
+    def _prepare(self) -> None:
+        run, s = self.run, self.run.settings
+        rig = self.port.describe(self.waits)
+        if rig.mode != s.mode:
+            raise RefusedError(f'mode is {s.mode} but the interferometer {rig.sensor} measures '
+                               f'in {rig.mode} mode; set {names.P_CAL_MODE} to match')
+        run.rig = rig
+        run.result['previous'] = rig.geometry()
+        try:
+            plan = sweep_plan.make_plan(s.plan_spec(), rig.nominal, rig.margin, rig.home,
+                                        rig.lower, rig.upper, _optimal_selector(s))
+        except sweep_plan.PlanError as exc:
+            raise RefusedError(str(exc)) from None
+        reason = run_record.plan_identifiability(plan, rig.nominal, s)
+        if reason:
+            raise RefusedError(reason)
+        run.plan = plan
+        run.total = plan.size + (2 * plan.verify_points.shape[0] if s.adopt else 0)
+        self.port.check_free()
+        try:
+            run.out_dir = persist.output_dir(s.output_dir, self.namespace)
+            run.run_dir = persist.run_dir(run.out_dir, run.stamp)
+        except OSError as exc:
+            raise RefusedError(f'cannot write to the output folder {run.out_dir}: '
+                               f'{exc.strerror or exc}') from None
+        run.timing['budget_per_point'] = _budget_per_point(s, rig, plan)
+        self._eta()
+        self.port.expect_geometry(rig.geometry())
+
+    # -- the run's stages ----------------------------------------------------------------------
+    def _execute(self) -> None:
+        run, s = self.run, self.run.settings
+        self._home()
+        self._zero()
+        rows, csv_path = self._sweep()
+        verify = run.planned.verify_points if s.adopt else np.zeros((0, 2))
+        before = self._verify_points(VERIFY_BEFORE, 'held-out points, old parameters', verify,
+                                     run.described.model)
+        self.port.confirm_no_break()
+        rep, sweep = self._identify(csv_path)
+        values = rep.driver_parameters()
+        self._adopt(values)
+        after = self._verify_points(VERIFYING, 'held-out points, new parameters', verify,
+                                    rep.params)
+        if len(after):
+            self.port.confirm_no_break()
+        run.result['verification'] = run_record.verification(run, verify, before, after, rep)
+        run.result['message'] = run_record.summary(run, values)
+        self._persist(values, sweep, rep)
+
+    def _home(self) -> None:
+        run, s = self.run, self.run.settings
+        t0 = time.monotonic()
+        self._progress(HOMING, f'homing {run.described.driver}')
+        run.moved = True
+        answer = self.port.home()
+        run.result['homing'] = answer
+        if 'WARNING' in answer or 'risk' in answer:
+            run.warnings.append(f'homing: {answer}')
+        self.port.wait_at_rest(run.described.home, self._tol(), s.point_timeout,
+                               'the driver at rest at home after homing')
+        run.timing['homing_s'] = time.monotonic() - t0
+
+    def _zero(self) -> None:
+        """Zero the sensor at home once the robot settled and the sensor caught up."""
+        run, s = self.run, self.run.settings
+        self._progress(ZEROING, f'zeroing {run.described.sensor} at home')
+        self.port.pause(self._settle_wall())
+        run.result['zeroing'] = f'zero epoch {self.port.zero()}'
+        if s.mode != 'displacement':
+            return
+        check = self.port.sample(self._spec(max(3, s.samples_per_point // 5)),
+                                 time.monotonic() + s.point_timeout, 'home after zeroing')
+        off = float(np.hypot(*check.mean))
+        if off > ZERO_CHECK:
+            raise RunError(f'the interferometer reads {off * 1e3:.3f} mm at home right after '
+                           'zeroing: it was zeroed away from home (sensor lagging behind the '
+                           'robot? raise sensor_latency)')
+        run.last_reading = (np.zeros(2), check.mean.copy())   # the first step is checked
+
+    def _sweep(self) -> tuple[list, Path]:
+        """Measure every planned point; each row on disk as soon as it is measured."""
+        run, s, rig, plan = self.run, self.run.settings, self.run.described, self.run.planned
+        csv_path = run.folder / persist.SWEEP_FILE
+        meta = make_meta(s.mode, rig.nominal, (0.0, 0.0), rig.noise_sigma or None,
+                         created=run.started, rig=f'{rig.driver} {rig.sensor}',
+                         plan=plan.description, param_set=s.param_set)
+        run.result['files'] = {'sweep_csv': str(csv_path)}
+        writer = SweepWriter(csv_path, meta)
+        rows_out = persist.BackgroundAppender(self._appender(writer))
+        t0 = time.monotonic()
+        targets = plan.joint_targets(rig.home)
+        rows = []
+        try:
+            for k in range(plan.size):
+                self._progress(SWEEPING, self._point_text(f'sweep point {k + 1} of {plan.size}'),
+                               throttle=True)
+                q, reading = self._measure(f'point {k}', targets[k], None, targets[k],
+                                           rig.model)
+                try:
+                    rows_out.put(k, plan.points[k], q - rig.home, reading.mean, reading.std,
+                                 reading.n)
+                except (OSError, ValueError) as exc:
+                    raise RunError(f'cannot write the sweep file {csv_path}: {exc}') from None
+                rows.append((q, reading))
+                self._count_point()
+        finally:
+            try:
+                rows_out.close()   # every row measured is on disk before anything goes on
+            except (OSError, ValueError) as exc:
+                raise RunError(f'cannot write the sweep file {csv_path}: {exc}') from None
+            finally:
+                writer.close()
+        run.timing['sweep_s'] = time.monotonic() - t0
+        std = np.array([r[1].std for r in rows]).reshape(-1, 2)
+        run.result['_rows_std'] = np.sqrt(np.mean(std ** 2, axis=0)).tolist() if rows else None
+        return rows, csv_path
+
+    def _appender(self, writer: SweepWriter) -> Callable[..., None]:
+        def append(*row: Any) -> None:
+            writer.append(*row)
+            self.run.rows_on_disk += 1
+        return append
+
+    def _verify_points(self, state: str, text: str, points: np.ndarray,
+                       model: FiveBarParams) -> list:
+        """Measure held-out points commanded as poses through the driver's model."""
+        if not points.shape[0]:
+            return []
+        self._progress(state, text)
+        t0, out = time.monotonic(), []
+        for k, p in enumerate(points):
+            res = kinematics.inverse(p, model, 0.0)
+            if not res.ok:
+                raise RunError(f'held-out point {k} ({p[0]:.6f}, {p[1]:.6f}) m is '
+                               f"{kinematics.STATUS_TEXT[int(res.status)]} for the driver's "
+                               'model')
+            self._progress(state, self._point_text(f'held-out point {k + 1} of '
+                                                   f'{points.shape[0]}'), throttle=True)
+            out.append(self._measure(f'held-out point {k}', None, p, res.values, model))
+            self._count_point()
+        self.run.timing[f'{state}_s'] = time.monotonic() - t0
+        return out
+
+    def _identify(self, csv_path: Path):
+        run, s = self.run, self.run.settings
+        self._progress(IDENTIFYING, f'identifying ({s.method}, {s.param_set})')
+        t0 = time.monotonic()
+        try:
+            from fivebar_calibration.identification import identify
+            sweep = read_sweep(csv_path)
+            rep = identify(sweep, method=s.method, param_set=s.param_set, mode=s.mode,
+                           nominal=run.described.nominal, robust=s.robust, weighted=s.weighted)
+        except Exception as exc:  # the library's refusals are ValueErrors; all end the run
+            self._log('debug', traceback.format_exc())
+            raise RunError(f'identification failed: {exc}') from None
+        if not rep.success:
+            raise RunError(f'identification failed: {rep.message or "no reason given"}')
+        run.timing['identify_s'] = time.monotonic() - t0
+        self._on_identified(rep.driver_parameters())
+        run.result.update(run_record.identification(rep))
+        warning = run_record.adequacy_warning(rep)
+        if warning:
+            run.warnings.append(warning)
+            self._log('warn', warning)
+        if run.cancel.is_set():
+            raise CancelledError()
+        return rep, sweep
+
+    def _adopt(self, values: dict[str, list[float]]) -> None:
+        """Set the result on the driver atomically, read it back, see it in its status."""
+        run, s = self.run, self.run.settings
+        if not s.adopt:
+            return
+        self._progress(ADOPTING, f'setting the calibration on {run.described.driver}')
+        self.port.wait_at_rest(None, self._tol(), s.point_timeout,
+                               'the driver at rest before adoption')
+        self.port.check_faults('adoption')
+        self.port.expect_geometry(None)   # the status changes with the write
+        reason = self.port.set_geometry(values)
+        if reason:
+            raise RunError(f'driver refused the calibration: {reason}')
+        run.adopted = True
+        got = self.port.read_geometry(list(values))
+        for n, v in values.items():
+            if len(got.get(n, [])) != len(v) or not np.allclose(got.get(n, []), v, rtol=0.0,
+                                                                 atol=1e-15):
+                raise RunError(f'the driver reports {n} = {got.get(n)} after adopting {v}')
+        self.port.expect_geometry(got)
+        self.port.wait_geometry_shown(got)
+        self._log('info', f'adopted by {run.described.driver}: ' + ', '.join(
+            f'{n} = {v}' for n, v in values.items() if v))
+
+    def _persist(self, values: dict, sweep, rep) -> None:
+        """Write everything and end the run; from here on a cancel no longer stops it."""
+        run = self.run
+        run.final = True
+        self._progress(PERSISTING, f'writing {run.out_dir}')
+        run.rejected_messages = self.port.rejected_messages()
+        run_record.note_rejections(run, self._log)
+        t0 = time.monotonic()
+        try:
+            plots = run_record.persist_outputs(run, values, sweep, rep, self._log)
+            run.timing['persist_s'] = time.monotonic() - t0
+            run.timing['total_s'] = time.monotonic() - run.t0
+            message = run.result.get('message') or 'calibrated'
+            if run.cancel.is_set():
+                message += (f'; cancel requested during {run.interrupted_in}: completed before '
+                            'the interrupt took effect')
+            self._end(DONE, message, True, plots)
+        except OSError as exc:
+            raise RunError(f'cannot write the calibration files to {run.out_dir}: '
+                           f'{exc.strerror or exc}') from None
+
+    # -- one point -----------------------------------------------------------------------------
+    def _measure(self, label: str, joints: np.ndarray | None, pose: np.ndarray | None,
+                 expected_q: np.ndarray, model: FiveBarParams) -> tuple[np.ndarray,
+                                                                       sampling.Reading]:
+        """Command, wait for arrival, settle, average samples; (arrival q, reading).
+
+        The reading must move from the previous point's about as the end point did by the
+        driver's ``model``, else the sensor did not follow (it lags): sampled again up to
+        FOLLOW_RETRIES times, then the run fails."""
+        run, s = self.run, self.run.settings
+        tol = self._tol()
+        t0 = time.monotonic()
+        deadline = t0 + s.point_timeout
+        self.port.check_faults(label)
+        q = self.port.move(joints, pose, expected_q, tol, deadline, label)
+        t_arrived = time.monotonic()
+        reading = self.port.sample(self._spec(s.samples_per_point), deadline, label)
+        for attempt in range(FOLLOW_RETRIES + 1):
+            why = _not_following(run.last_reading, model, q, reading)
+            if why is None:
+                break
+            if attempt == FOLLOW_RETRIES:
+                raise RunError(f'the interferometer did not follow the robot at {label}: {why} '
+                               f'({FOLLOW_RETRIES + 1} tries; the sensor lags behind the robot? '
+                               'raise sensor_latency)')
+            run.warnings.append(f'{label}: sampled again, {why}')
+            reading = self.port.sample(self._spec(s.samples_per_point, 0.02), deadline, label)
+        run.last_reading = (q - model.home, reading.mean.copy())
+        self.port.check_faults(label)
+        if not self.port.resting(q, tol):
+            raise RunError(f'the robot moved while measuring {label}')
+        for key in run.rejected:
+            run.rejected[key] += getattr(reading, key)
+        t_end = time.monotonic()
+        run.point_times.append(t_end - t0)
+        run.timing.setdefault('points', []).append(
+            [round(t_arrived - t0, 6), round(t_end - t_arrived, 6)])
+        return q, reading
+
+    def _spec(self, count: int, min_delay: float = 0.0) -> SampleSpec:
+        s = self.run.settings
+        return SampleSpec(count, max(self._settle_wall(), min_delay), s.outlier_mad_k,
+                          s.max_reading, s.sample_timeout)
+
+    def _tol(self) -> float:
+        return max(self.run.settings.arrival_tolerance, 1.5 * self.run.described.step)
+
+    def _settle_wall(self) -> float:
+        """Wall time from arrival to the first sample that counts: the settle time in robot
+        time (scaled by the driver's time_scale) plus the measurement chain's latency."""
+        s = self.run.settings
+        return s.settle_time / max(self.run.described.time_scale, 1e-9) + s.sensor_latency
+
+    # -- progress ------------------------------------------------------------------------------
+    def _progress(self, state: str, message: str, throttle: bool = False) -> None:
+        self.run.state = state
+        self._progress_cb(self.run, state, message, throttle)
+
+    def _point_text(self, what: str) -> str:
+        run = self.run
+        return f'{what} (measurement {run.point + 1} of {run.total})'
+
+    def _count_point(self) -> None:
+        self.run.point += 1
+        self._eta()
+
+    def _eta(self) -> None:
+        run = self.run
+        left = run.total - run.point
+        if run.point_times:
+            run.eta = left * float(np.mean(run.point_times[-20:]))
+        elif run.timing.get('budget_per_point'):
+            settle = run.settings.settle_time / max(run.described.time_scale, 1e-9)
+            extra = ETA_OVERHEAD + 2.0 * settle
+            run.eta = left * run.timing['budget_per_point'] + extra
+
+    # -- ending a run --------------------------------------------------------------------------
+    def _abort(self, state: str, message: str) -> None:
+        run = self.run
+        if run.moved:
+            self.port.stop()
+        if run.adopted:
+            message += self._roll_back()
+        run.rejected_messages = self._rejected_messages()
+        run_record.note_rejections(run, self._log)
+        self._end(state, message, False)
+
+    def _rejected_messages(self) -> dict[str, int]:
+        try:
+            return self.port.rejected_messages()
+        except Exception:  # the counts are a bonus in a failure report
+            return {}
+
+    def _roll_back(self) -> str:
+        """Give the driver back its previous values; text to append to the reason."""
+        run = self.run
+        plain = dataclasses.replace(self.waits, cancel=threading.Event())   # must run
+        try:
+            self.port.open(plain)
+            self.port.expect_geometry(None)
+            try:
+                self.port.wait_at_rest(None, math.inf, run.settings.point_timeout,
+                                       'the driver at rest before the rollback')
+            except RunError:
+                pass   # the write is refused while moving, with its reason, below
+            reason = self.port.set_geometry(run.described.geometry())
+        except RunError as exc:
+            reason = str(exc)
+        if reason:
+            return f'; ROLLBACK FAILED ({reason}): the driver may keep the new parameters'
+        run.adopted = False
+        run.rolled_back = True
+        return "; the driver's previous parameters were restored (rolled back)"
+
+    def _end(self, state: str, message: str, success: bool,
+             plots: dict[str, str] | None = None) -> None:
+        """Final state, result, report.json and report.md (every run that got a folder).
+
+        A successful run's reports must be written (OSError goes up: the run then fails and
+        rolls back); a failed run's are written where they can be."""
+        run = self.run
+        run.state = state
+        run.result['message'] = message or state
+        if run.run_dir is not None:
+            run.result.setdefault('files', {}).update(
+                report_md=str(run.folder / persist.REPORT_MD),
+                report_json=str(run.folder / persist.REPORT_JSON))
+        result = run_record.result_dict(run, success, self.node)
+        if run.run_dir is not None:
+            if success:
+                run_record.write_reports(run, result, plots or {})
+                persist.mark_latest(run.base, run.folder)
+            else:
+                try:
+                    run_record.write_reports(run, result, {})
+                except OSError as exc:
+                    self._log('warn', f'report not written: {exc.strerror or exc}')
+        run.result['_final'] = result
+        self._log('info' if success else 'warn' if state == CANCELLED else 'error',
+                  run.result['message'])
+        self._progress(state, run.result['message'])
+
+
+def _budget_per_point(s: cfg.Settings, rig: RigInfo, plan: sweep_plan.SweepPlan) -> float | None:
+    """Wall time (s) one point should take: move, settle and sampling dwell."""
+    if not (rig.max_velocity and rig.max_acceleration and plan.size):
+        return None
+    path = np.vstack([rig.home, plan.joint_targets(rig.home)])
+    budget = sweep_plan.physical_budget(path, rig.max_velocity, rig.max_acceleration,
+                                        s.settle_time, 0.0)
+    dwell = s.samples_per_point / rig.rate if rig.rate else 0.0
+    return budget['total'] / rig.time_scale / plan.size + dwell + s.sensor_latency
+
+
+def _not_following(last: tuple | None, model: FiveBarParams, q: np.ndarray,
+                   reading: sampling.Reading) -> str | None:
+    """Why the reading did not move from the last point's as the end point did, or None."""
+    if last is None:
+        return None
+    # joint increments from the home index: the believed angles change with an adoption
+    prev_dq, prev_mean = last
+    step = kinematics.forward(model.home + np.vstack([prev_dq, q - model.home]), model).values
+    sigma = float(np.max(reading.std)) / math.sqrt(max(reading.n, 1)) + 1e-9
+    return sampling.follows(step[1] - step[0], reading.mean - prev_mean, sigma)
+
+
+def _optimal_selector(s: cfg.Settings):
+    """The identification library's pose selection (D-optimal k of the candidates)."""
+    from fivebar_calibration.identification import select_poses
+
+    def select(points: np.ndarray, k: int, nominal: FiveBarParams) -> np.ndarray:
+        chosen = select_poses(points, k, mode=s.mode, nominal=nominal, param_set=s.param_set)
+        return np.asarray(chosen.indices, dtype=int)
+    return select

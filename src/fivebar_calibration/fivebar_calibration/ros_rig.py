@@ -1,0 +1,321 @@
+"""``RigPort`` over ROS 2: the driver's and the interferometer's topics, services and parameters.
+
+What it reads is what a real rig gives (docs/CONTRACT.md): ``joint_states``,
+``measured_position``, the interferometer's ``/diagnostics``, the driver's ``~/status``, services
+and parameters; never ``sim/``. ``ros_link.RosLink`` keeps the newest data and makes the waits
+and calls; this class gives them the meaning the procedure needs.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.srv import SetParametersAtomically
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from fivebar_calibration import rig_rules as rules
+from fivebar_calibration import sampling
+from fivebar_calibration.rig_port import (
+    RefusedError,
+    RigInfo,
+    RunError,
+    SampleSpec,
+    Waits,
+)
+from fivebar_calibration.ros_link import (
+    DIAGNOSTICS_TIMEOUT,
+    GRAPH_CHECK_PERIOD,
+    REST_VELOCITY,
+    RosLink,
+)
+from fivebar_interfaces_py import conversions, names, qos
+from fivebar_interfaces_py.naming import resolve
+
+
+class RosRig(RosLink):
+    """The procedure's port on the ROS link; see the module docstring."""
+
+    # -- RigPort -------------------------------------------------------------------------------
+    def open(self, waits: Waits) -> None:
+        self.waits = waits
+        if self._pub_cmd is None:
+            # created here and destroyed at the end of the run, from this thread while the
+            # executor spins: without event handlers (see qos.NO_EVENTS_PUB)
+            self._pub_cmd = self.node.create_publisher(
+                JointState, self.joint_command_topic, qos.COMMAND,
+                event_callbacks=qos.NO_EVENTS_PUB)
+            self._pub_pose = self.node.create_publisher(
+                PoseStamped, self.target_pose_topic, qos.COMMAND,
+                event_callbacks=qos.NO_EVENTS_PUB)
+            with self.d.cond:
+                self._bad0 = dict(self.d.bad)
+            self._expected, self._epoch = None, None
+
+    def close(self) -> None:
+        for pub in (self._pub_cmd, self._pub_pose):
+            if pub is not None:
+                self.node.destroy_publisher(pub)
+        self._pub_cmd = self._pub_pose = None
+
+    def describe(self, waits: Waits) -> RigInfo:
+        for c, what in self._wanted:
+            try:
+                self.wait(c.service_is_ready, waits.discovery, what)
+            except RunError:
+                raise RefusedError(f'{what} not found (no {c.srv_name} service within '
+                                   f'{waits.discovery:g} s)') from None
+        self.check_free()   # first of all; again after the slow part
+        d = self.get_params(self._dget, rules.DRIVER_PARAMS, f'the driver {self.driver}')
+        if names.P_HOME_POSITION not in d or names.P_LINK_LENGTHS not in d:
+            raise RefusedError(f'the driver {self.driver} has no {names.P_HOME_POSITION} / '
+                               f'{names.P_LINK_LENGTHS} parameters')
+        i = self.get_params(self._iget, rules.SENSOR_PARAMS,
+                            f'the interferometer {self.interferometer}')
+        self._rate = float(d.get(names.P_PUBLISH_RATE) or 0.0)
+        with self.d.cond:
+            diag = self.d.diag
+        return rules.rig_info(self.driver, self.interferometer, d, i,
+                              rules.noise_sigma(diag[1] if diag else None))
+
+    def check_free(self) -> None:
+        with self.d.cond:
+            status = self.d.status
+        state = status[2].get(names.DRIVER_KEY_STATE) if status is not None else None
+        if state in (names.STATE_MOVING, names.STATE_HOMING):
+            raise RefusedError(f'the driver {self.driver} is busy ({state}): another client is '
+                               'using it')
+        others = self._other_commanders()
+        if others:
+            raise RefusedError(f'another node ({", ".join(others)}) is commanding '
+                               f'{self.joint_command_topic}; calibrations of one driver never '
+                               'interleave')
+
+    def _other_commanders(self) -> list[str]:
+        me = self.node.get_fully_qualified_name()
+        out = []
+        for info in self.node.get_publishers_info_by_topic(self.joint_command_topic):
+            fqn = resolve(info.node_namespace or '/', info.node_name)
+            if fqn != me:
+                out.append(fqn)
+        return out
+
+    def home(self) -> str:
+        res = self.call(self._home, Trigger.Request(), self.waits.home,
+                        f'homing of {self.driver}')
+        if not res.success:
+            raise RunError(f'driver refused homing: {res.message}')
+        return res.message
+
+    def zero(self) -> str | None:
+        d = self.d
+        with d.cond:
+            seq0 = d.diag_seq
+            epoch0 = d.diag[1].get(names.DIAG_ZERO_EPOCH) if d.diag else None
+        res = self.call(self._zero, Trigger.Request(), self.waits.service,
+                        f'zeroing of {self.interferometer}')
+        if not res.success:
+            raise RunError(f'interferometer refused zeroing: {res.message}')
+        with d.cond:
+            seq1 = d.diag_seq
+
+        def zeroed():
+            # the zero counts the epoch up: diagnostics that still show the old epoch count only
+            # once they were received after the answer (sent before the zero, seen after it)
+            if d.diag is None or d.diag[3] <= seq0 or \
+                    d.diag[1].get(names.DIAG_BEAM) != names.BEAM_OK:
+                return None
+            epoch = d.diag[1].get(names.DIAG_ZERO_EPOCH)
+            return d.diag if epoch0 is None or epoch != epoch0 or d.diag[3] > seq1 else None
+        diag = self.wait(zeroed, DIAGNOSTICS_TIMEOUT,
+                         f'diagnostics of {self.interferometer} after zeroing')
+        self._epoch = diag[1].get(names.DIAG_ZERO_EPOCH)
+        return self._epoch
+
+    def _at_rest(self, target: np.ndarray | None, tol: float) -> np.ndarray | None:
+        """The joint position when the robot rests (at ``target`` within tol), else None."""
+        d = self.d
+        if d.js_q is None or d.js_v is None or np.max(np.abs(d.js_v)) > REST_VELOCITY:
+            return None
+        if target is not None and np.max(np.abs(d.js_q - target)) > tol:
+            return None
+        return d.js_q.copy()
+
+    def _silence(self) -> float:
+        """Wall time (s) without joint_states after which the driver counts as gone."""
+        return max(1.0, self.waits.sample, 5.0 / self._rate if self._rate > 0 else 0.0)
+
+    def move(self, joints: np.ndarray | None, pose: np.ndarray | None, expected: np.ndarray,
+             tol: float, deadline: float, label: str) -> np.ndarray:
+        d = self.d
+        t0 = time.monotonic()
+        self._check_commanders(label)
+        with d.cond:
+            self._faults(label)
+            seq0 = d.js_seq
+            refused0 = int(d.status[2].get(names.DRIVER_KEY_REFUSED, 0)) if d.status else 0
+        stamp = self.node.get_clock().now().to_msg()
+        if self._pub_cmd is None or self._pub_pose is None:
+            raise RunError(f'cannot command {label}: the rig is not open (RosRig.open)')
+        if joints is not None:
+            self._pub_cmd.publish(conversions.joint_state(stamp, joints))
+        elif pose is not None:
+            self._pub_pose.publish(conversions.pose_stamped(stamp, pose))
+
+        def arrived():
+            self._faults(label)
+            st = d.status
+            if st is not None and int(st[2].get(names.DRIVER_KEY_REFUSED, 0)) > refused0 and \
+                    str(st[2].get(names.DRIVER_KEY_LAST_COMMAND, '')).startswith('refused'):
+                raise RunError(f'driver refused the move to {label}: '
+                               f'{st[2][names.DRIVER_KEY_LAST_COMMAND]}')
+            silent = time.monotonic() - max(d.js_time, t0)
+            if silent > self._silence():
+                raise RunError(f'no joint_states from {self.driver} for {silent:.1f} s while '
+                               f'moving to {label} (is the driver running?)')
+            return None if d.js_seq == seq0 else self._at_rest(expected, tol)
+
+        def late() -> str:
+            age = time.monotonic() - d.js_time
+            if age > 1.0:
+                return (f'arrival at {label}: no joint_states from {self.driver} for '
+                        f'{age:.1f} s (is the driver running?)')
+            return f'arrival at {label}: joint_states at {d.js_q} rad, target {expected} rad'
+
+        return self.wait(arrived, max(deadline - time.monotonic(), 0.0), late)
+
+    def wait_at_rest(self, target: np.ndarray | None, tol: float, timeout: float,
+                     label: str) -> np.ndarray:
+        def rest():
+            self._geometry_check(label)   # else a changed home never looks like home
+            return self._at_rest(target, tol)
+        return self.wait(rest, timeout, label)
+
+    def resting(self, target: np.ndarray, tol: float) -> bool:
+        with self.d.cond:
+            return self._at_rest(target, tol) is not None
+
+    def sample(self, spec: SampleSpec, deadline: float, label: str) -> sampling.Reading:
+        d = self.d
+        start = self.node.get_clock().now().nanoseconds * 1e-9 + spec.delay
+        window = sampling.SampleWindow(start, spec.count, mad_k=spec.mad_k,
+                                       max_abs=spec.max_reading)
+        with d.cond:
+            d.window = window
+            opened = time.monotonic() + spec.delay
+        timeout = spec.sample_timeout
+
+        def sampled():
+            self._faults(label)
+            if window.done():
+                return True
+            now = time.monotonic()
+            silent = now - max(d.js_time, opened)
+            if silent > self._silence():
+                raise RunError(f'no joint_states from {self.driver} for {silent:.1f} s at '
+                               f'{label} (is the driver running?)')
+            quiet = now - max(d.window_time, opened)
+            if quiet > timeout:
+                if now - d.meas_time < timeout:
+                    raise RunError(
+                        f'samples from {self.interferometer} at {label} stay stamped before '
+                        f'the point was reached ({window.early} stale, none new for '
+                        f'{quiet:.2f} s): its ground truth is old (is the driver running?)')
+                beam = (d.diag or (0, {}))[1].get(names.DIAG_BEAM, 'unknown')
+                raise RunError(f'no samples from {self.interferometer} for {quiet:.2f} s at '
+                               f'{label} (is it running? beam: {beam})')
+            return None
+
+        try:
+            self.wait(sampled, max(deadline - time.monotonic(), 0.0),
+                      lambda: f'{spec.count} valid samples at {label} ({len(window.raw)} so far)',
+                      joints=False)
+        finally:
+            with d.cond:
+                d.window = None
+        try:
+            return window.reading()
+        except sampling.SamplingError as exc:
+            raise RunError(f'no valid reading at {label}: {exc}') from None
+
+    def pause(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        self.wait(lambda: time.monotonic() >= end, seconds + 1.0, 'settling')
+
+    def _faults(self, label: str) -> None:
+        """check_faults under the lock."""
+        self._geometry_check(label)
+        diag = self.d.diag
+        fault = None if diag is None else \
+            rules.sensor_fault(diag[0] == DiagnosticStatus.ERROR, diag[1], self._epoch, label)
+        if fault is not None:
+            raise fault
+
+    def check_faults(self, label: str) -> None:
+        with self.d.cond:
+            self._faults(label)
+
+    def _geometry_check(self, label: str) -> None:
+        fault = rules.geometry_fault(self._expected, self.d.status_geometry, self.driver, label)
+        if fault is not None:
+            raise fault
+
+    def _check_commanders(self, label: str) -> None:
+        now = time.monotonic()
+        if now - self._commanders_checked < GRAPH_CHECK_PERIOD:
+            return
+        self._commanders_checked = now
+        others = self._other_commanders()
+        # two runs that started unseen by each other: the one with the larger name yields
+        if others and self.node.get_fully_qualified_name() > min(others):
+            raise RunError(f'another node ({", ".join(others)}) started commanding '
+                           f'{self.joint_command_topic} at {label}; stopped so that the two '
+                           'never interleave')
+
+    def confirm_no_break(self) -> None:
+        d = self.d
+        with d.cond:
+            last = d.meas_time
+        self.wait(lambda: d.diag if d.diag and d.diag[2] > last else None, DIAGNOSTICS_TIMEOUT,
+                  f'fresh diagnostics from {self.interferometer}')
+        self.check_faults('the end of the measurements')
+
+    def expect_geometry(self, geometry: dict[str, list[float]] | None) -> None:
+        with self.d.cond:
+            self._expected = None if geometry is None else rules.geometry(geometry)
+
+    def set_geometry(self, values: dict[str, list[float]]) -> str | None:
+        msgs = [Parameter(n, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in v])
+                .to_parameter_msg() for n, v in values.items()]
+        # not cancellable: a write once sent must be answered, so that the outcome is known
+        res = self.call(self._dset, SetParametersAtomically.Request(parameters=msgs),
+                        self.waits.service, f'the parameter service of {self.driver}',
+                        cancellable=False)
+        return None if res.result.successful else (res.result.reason or 'refused, no reason')
+
+    def read_geometry(self, names_: list[str]) -> dict[str, list[float]]:
+        got = self.get_params(self._dget, names_, f'the driver {self.driver}')
+        return {n: [float(x) for x in got.get(n, [])] for n in names_}
+
+    def wait_geometry_shown(self, geometry: dict[str, list[float]]) -> None:
+        want = rules.geometry(geometry)
+        self.wait(lambda: self.d.status_geometry is None or self.d.status_geometry == want,
+                  self.waits.service, f'the status of {self.driver} to show the adopted '
+                  'parameters')
+
+    def stop(self) -> None:
+        if not self._stop.service_is_ready():
+            return
+        future = self._stop.call_async(Trigger.Request())
+        done = threading.Event()
+        future.add_done_callback(lambda f: done.set())
+        done.wait(self.waits.service)
+
+    def rejected_messages(self) -> dict[str, int]:
+        with self.d.cond:
+            return {k: v - self._bad0.get(k, 0) for k, v in self.d.bad.items()}

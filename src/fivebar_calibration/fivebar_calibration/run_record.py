@@ -1,0 +1,263 @@
+"""What a calibration run records: its result, its verification figures and its files.
+
+Pure Python (no rclpy), called by ``procedure``. The result dict (``result_dict``) is the one
+record of a run: ``~/result`` publishes it, ``report.json`` holds it, ``report.md`` shows it, and
+the commands derive what they tell the user from it (``success``, ``state``, ``adopted``,
+``rolled_back``, ``cancel_requested``, ``interrupted_in``, ``files``).
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from fivebar_calibration import persist, sampling
+from fivebar_calibration import report as report_mod
+from fivebar_calibration import settings as cfg
+from fivebar_calibration.sweep_plan import SweepPlan
+from fivebar_interfaces_py import kinematics, names
+from fivebar_interfaces_py.kinematics import FiveBarParams
+
+if TYPE_CHECKING:
+    from fivebar_calibration.procedure import Run
+
+Log = Callable[[str, str], None]
+
+FLOOR_METHOD = ('mean over the held-out points of sqrt(pi/2) * s / sqrt(n), s = RMS over x, y '
+                'of the sample std, n = samples averaged (the mean norm of a 2-D Gaussian error '
+                'of one averaged reading)')
+
+
+def _floats(v: Any) -> list[float]:
+    return [float(x) for x in v] if v is not None else []
+
+
+# -- before the run ------------------------------------------------------------------------------
+def plan_identifiability(plan: SweepPlan, nominal: FiveBarParams,
+                         s: cfg.Settings) -> str | None:
+    """Why the plan cannot identify the chosen parameter set (too few points, degenerate
+    geometry), judged on the nominal model before anything moves; None when it can."""
+    from fivebar_calibration.identification import assess, model_fit
+    meas = report_mod.predicted_readings(plan.dq, nominal, s.mode)
+    problem = model_fit.make_problem(plan.dq, meas, mode=s.mode, nominal=nominal,
+                                     free=s.param_set)
+    info = assess(problem, param_set=s.param_set)
+    if info.identifiable:
+        return None
+    hint = (f'; or identify fewer parameters: -p {names.P_CAL_PARAM_SET}:='
+            f'{info.suggested_param_set}' if info.suggested_param_set else '')
+    return f'the plan ({plan.description}) cannot identify {s.param_set}: {info.message}{hint}'
+
+
+# -- identification ------------------------------------------------------------------------------
+def identification(rep) -> dict[str, Any]:
+    """The identification's part of the result (SI)."""
+    rotation = rep.frame_rotation
+    return {
+        'identified': {
+            'home_position': _floats(rep.home_position),
+            'link_lengths': _floats(rep.link_lengths),
+            'link_lengths_extended': _floats(rep.link_lengths_extended)
+            if rep.link_lengths_extended is not None else None,
+            'frame_rotation': float(rotation) if rotation is not None else None,
+            'values': rep.values(),
+            'ci95': {k: [float(v[0]), float(v[1])] for k, v in (rep.ci95 or {}).items()},
+            'message': rep.message,
+        },
+        'sweep_errors': {'before': dict(rep.before), 'after': dict(rep.after)},
+        'identification': rep.to_dict(),
+    }
+
+
+def adequacy_warning(rep) -> str | None:
+    """The chi-square verdict 'model inadequate', phrased for the node's user, or None."""
+    verdict = rep.adequacy
+    if verdict is None or verdict.adequate:
+        return None
+    hint = (f'; try -p {names.P_CAL_PARAM_SET}:={verdict.suggested_param_set}'
+            if verdict.suggested_param_set else '')
+    return f'{verdict.text}{hint}'
+
+
+# -- verification --------------------------------------------------------------------------------
+def verification(run: Run, points: np.ndarray, before: list, after: list,
+                 rep) -> dict[str, Any]:
+    """Held-out accuracy before and after: |believed position - measured position|.
+
+    The believed position is the driver's forward kinematics of its joint angles with the
+    parameters it had (old, then new): what corrected_pose shows. The measured position is the
+    reading in the base frame under the same model: in displacement mode relative to the zero
+    point (home), whose own absolute offset no displacement can show, so both sides are taken
+    from the zero point, as the sweep's Table III figures are; the new model also brings its
+    identified frame rotation (the old one has none).
+    """
+    s = run.settings
+    if not after:
+        if run.planned.verify_points.shape[0] and not s.adopt:
+            return {'skipped': 'adopt is false: the driver still has its old parameters'}
+        if s.verify:
+            return {'skipped': 'no held-out points (plan "list" without verify_list)'}
+        return {}
+    mode = s.mode
+
+    def errors(rows: list, model: FiveBarParams, rotation: float) -> np.ndarray:
+        q = np.array([r[0] for r in rows])
+        m = np.array([r[1].mean for r in rows])
+        believed = kinematics.forward(q, model).values
+        zero = kinematics.forward(model.home, model).values
+        measured = report_mod.measured_positions(m, mode, zero, rotation)
+        return np.linalg.norm(believed - measured, axis=1)
+
+    eb = errors(before, run.described.model, 0.0)
+    ea = errors(after, rep.params, float(getattr(rep, 'frame_rotation', 0.0) or 0.0))
+    floor = sampling.noise_floor(np.array([r[1].std for r in after]),
+                                 np.array([r[1].n for r in after]))
+    stats_a = report_mod.error_stats(ea)
+    return {
+        'points': int(points.shape[0]), 'targets': points.tolist(),
+        'before': report_mod.error_stats(eb), 'after': stats_a,
+        'errors_before': eb.tolist(), 'errors_after': ea.tolist(), 'noise_floor': floor,
+        'ratio_to_floor': stats_a['mean'] / floor if floor and floor > 0 else None,
+        'floor_method': FLOOR_METHOD,
+    }
+
+
+def summary(run: Run, values: Mapping[str, list[float]]) -> str:
+    """The one line a successful run ends with."""
+    home = values[names.P_HOME_POSITION]
+    after_mean = (run.result.get('sweep_errors') or {}).get('after', {}).get('mean')
+    ver = run.result.get('verification') or {}
+    text = (f'calibrated: home {home[0]:.6f}, {home[1]:.6f} rad; sweep mean error '
+            f'{(after_mean if after_mean is not None else math.nan) * 1e3:.4f} mm')
+    if ver.get('after'):
+        text += f'; held-out mean {ver["after"]["mean"] * 1e3:.4f} mm'
+    text += '; adopted' if run.adopted else '; not adopted (adopt false)'
+    if any(w.startswith('model inadequate') for w in run.warnings):
+        text += '; WARNING: model inadequate (see warnings)'
+    return text
+
+
+def note_rejections(run: Run, log: Log) -> None:
+    """A warning (result and log) when messages or samples were dropped during the run."""
+    parts = [f'{n} {k} message(s)' for k, n in run.rejected_messages.items() if n]
+    samples = {k: n for k, n in run.rejected.items() if n}
+    # a few MAD outliers are the noise's own tails: worth a warning only next to the rest
+    if not (parts or set(samples) - {'outliers'}):
+        return
+    if samples:
+        parts.append('samples at the points: ' + ', '.join(f'{n} {k}'
+                                                           for k, n in samples.items()))
+    text = 'rejected (not finite, implausible or outliers; never used): ' + '; '.join(parts)
+    if text not in run.warnings:
+        run.warnings.append(text)
+        log('warn', text)
+
+
+# -- files ---------------------------------------------------------------------------------------
+def persist_calibration(run: Run, values: Mapping[str, list[float]]) -> None:
+    """calibration.yaml (atomically, with a history copy and one in the run's folder)."""
+    s, prov = run.settings, run.result['provenance']
+    text = persist.calibration_yaml(
+        run.described.driver, values[names.P_HOME_POSITION], values[names.P_LINK_LENGTHS],
+        values[names.P_LINK_LENGTHS_EXTENDED],
+        comment={'date': prov['date'], 'git_commit': prov['git_commit'],
+                 'config_hash': prov['config_hash'], 'method': s.method,
+                 'param_set': s.param_set, 'points': run.planned.size, 'run': str(run.folder)})
+    main, copy = persist.write_calibration(run.base, text, run.stamp)
+    persist.atomic_write(run.folder / persist.CALIBRATION_FILE, text)
+    run.result['files'].update(calibration_yaml=str(main), history_copy=str(copy))
+
+
+def persist_outputs(run: Run, values: Mapping[str, list[float]], sweep, rep,
+                    log: Log) -> dict[str, str]:
+    """calibration.yaml (when adopted) and the plots; the plots written (title -> file)."""
+    files = run.result.setdefault('files', {})
+    run.result['provenance'] = provenance(run)
+    if run.adopted:
+        persist_calibration(run, values)
+    plots: dict[str, str] = {}
+    if run.settings.plots:
+        try:
+            plots = write_plots(run, sweep, rep)
+        except Exception as exc:  # a plot never fails a calibration
+            log('warn', f'plots not written: {type(exc).__name__}: {exc}')
+            run.warnings.append(f'plots not written: {exc}')
+    for path in plots.values():
+        files[f'plot_{Path(path).stem}'] = str(run.folder / path)
+    return plots
+
+
+def write_reports(run: Run, result: Mapping[str, Any], plots: Mapping[str, str]) -> None:
+    """report.md and report.json in the run's folder (OSError when they cannot be)."""
+    persist.atomic_write(run.folder / persist.REPORT_MD, report_mod.markdown(result, plots))
+    persist.write_json(run.folder / persist.REPORT_JSON, result)
+    # a run leaves reference cycles behind (matplotlib figures above all, closed but not
+    # freed): collect them now, so that back-to-back runs hold steady memory
+    # (bench/bench_soak.py: +17 % over 20 runs without this)
+    gc.collect()
+
+
+def write_plots(run: Run, sweep, rep) -> dict[str, str]:
+    from fivebar_calibration import plots
+    mode, folder = run.settings.mode, run.folder
+    dq, meas = np.asarray(sweep.dq, dtype=float), np.asarray(sweep.meas, dtype=float)
+    targets = np.asarray(sweep.targets, dtype=float)
+    rotation = float(getattr(rep, 'frame_rotation', 0.0) or 0.0)
+    nominal = run.described.nominal
+    before = report_mod.prediction_errors(dq, meas, nominal, mode, sweep.zero_dq, 0.0)
+    after = report_mod.prediction_errors(dq, meas, rep.params, mode, sweep.zero_dq, rotation)
+    plots.error_maps(folder / 'error_map.png', targets, np.linalg.norm(before, axis=1),
+                     np.linalg.norm(after, axis=1),
+                     f'position error at the sweep points ({mode} model)')
+    out = {'Error maps before and after': 'error_map.png'}
+    plots.residual_vectors(folder / 'residuals.png', targets, before, after)
+    out['Residual vectors'] = 'residuals.png'
+    it = (getattr(rep, 'methods', None) or {}).get('iterative')
+    history = getattr(it, 'eg_history', None)
+    if history is not None and len(history):
+        plots.convergence(folder / 'convergence.png', history)
+        out['Iterative method convergence'] = 'convergence.png'
+    return out
+
+
+def provenance(run: Run) -> dict[str, Any]:
+    rig, s = run.described, run.settings
+    settings = s.as_dict()
+    settings.update({'driver_nominal_home': _floats(rig.nominal.home),
+                     'driver_nominal_lengths': _floats(rig.nominal.link_lengths),
+                     'interferometer_rate': rig.rate})
+    return {'date': run.started, 'finished': persist.iso_now(),
+            'git_commit': persist.git_commit(), 'config_hash': persist.config_hash(settings),
+            'settings': settings, 'method': s.method, 'param_set': s.param_set,
+            'points': run.planned.size,
+            'noise_sigma_reported': rig.noise_sigma,
+            'noise_sigma_estimate': run.result.get('_rows_std')}
+
+
+def result_dict(run: Run, success: bool, node: str) -> dict[str, Any]:
+    """The run's record (JSON-ready, SI units); see the module docstring."""
+    s, plan, rig = run.settings, run.plan, run.rig
+    out = {
+        'success': success, 'state': run.state, 'message': run.result.get('message', ''),
+        'run': run.stamp, 'run_dir': str(run.run_dir or ''), 'node': node,
+        'driver': rig.driver if rig else None, 'interferometer': rig.sensor if rig else None,
+        'started': run.started, 'plan': plan.description if plan else None,
+        'points': plan.size if plan else 0,
+        'verify_points': int(plan.verify_points.shape[0]) if plan else 0,
+        'rows': run.rows_on_disk, 'mode': s.mode, 'method': s.method,
+        'param_set': s.param_set, 'adopted': run.adopted, 'rolled_back': run.rolled_back,
+        'cancel_requested': run.cancel.is_set(), 'interrupted_in': run.interrupted_in,
+        'warnings': list(run.warnings), 'rejected_samples': dict(run.rejected),
+        'rejected_messages': dict(run.rejected_messages), 'timing': dict(run.timing),
+    }
+    if rig is not None:
+        out['nominal'] = {'home_position': _floats(rig.nominal.home),
+                          'link_lengths': _floats(rig.nominal.link_lengths)}
+    out.update({k: v for k, v in run.result.items() if not k.startswith('_') and
+                k != 'message'})
+    return persist.to_jsonable(out)
