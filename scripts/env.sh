@@ -1,11 +1,21 @@
 # Source me: the fivebar environment (venv, workspace overlay, localhost-only DDS).
-# Respects ROS_AUTOMATIC_DISCOVERY_RANGE when the user set it.
+# Respects ROS_AUTOMATIC_DISCOVERY_RANGE when the user set it. Puts the installed executables
+# (install/<pkg>/lib/<pkg>: calibrate, identify, study, driver, interferometer: the files
+# `ros2 run` starts) on PATH, so the README's bare `identify ...` works here too.
 _fivebar_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+_fivebar_path() { # prepend a folder to PATH once (sourcing twice adds nothing)
+  case ":$PATH:" in *":$1:"*) ;; *) PATH="$1:$PATH" ;; esac
+}
 export VIRTUAL_ENV="$_fivebar_root/.venv"
-export PATH="$VIRTUAL_ENV/bin:$PATH"
+_fivebar_path "$VIRTUAL_ENV/bin"
 # shellcheck disable=SC1091
 set +u
 source "$_fivebar_root/install/setup.bash"
+for _fivebar_pkg in fivebar_driver fivebar_calibration; do
+  _fivebar_path "$_fivebar_root/install/$_fivebar_pkg/lib/$_fivebar_pkg"
+done
+export PATH
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export PYTHONUNBUFFERED=1
-unset _fivebar_root
+unset _fivebar_root _fivebar_pkg
+unset -f _fivebar_path

@@ -8,12 +8,19 @@
   resolved in this process's namespace, ``--ros-args -r __ns:=/robot1``): call its ``~/start``,
   follow ``~/progress``, print ``~/result``; ``--corrected-pose N`` then prints N messages of the
   driver's ``corrected_pose``. A node that goes silent during the run (killed: no ``~/progress``
-  for ``NODE_SILENT`` s) ends the client with exit 1 and the reason.
+  for ``NODE_SILENT`` s) ends the client with exit 1 and the reason (``calibrate_client.py``).
 
 Exit codes: 0 calibrated; 1 refused or failed (the reason is printed); 2 bad arguments or a bad
 start value (``-p grid_size:=4.0``: one line naming the parameter, no traceback); 3 the
-rig or the node was not found within ``--wait`` s; 130 interrupted (the run is cancelled first,
-so the robot stops and nothing is adopted). ``-h`` works without ROS.
+rig or the node was not found within ``--wait`` s; 130 interrupted and cancelled.
+
+Ctrl-C and SIGTERM are one and the same (issue 13): the run is cancelled (``--client``: the
+node's ``~/cancel``), the command waits (bounded: ``cli_outcome.settle_timeout``) for the node's
+final record of the run, and what it prints and its exit code come from that record
+(``cli_outcome.interrupted``): ``interrupted during sweeping: cancelled, nothing adopted`` (130),
+``... the driver's previous values were restored (rolled back)`` (130), ``... completed before
+the interrupt took effect`` (0: a run already persisting completes), or ``no result from the
+node within N s: outcome unknown`` (1). ``-h`` works without ROS.
 """
 
 from __future__ import annotations
@@ -21,90 +28,75 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import signal
 import sys
 import threading
 import time
-from typing import Sequence
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
-from .cli_args import split_args
+from .cli_args import calibrate_parser, split_args
+from .cli_outcome import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_NOT_FOUND,
+    EXIT_OK,
+    EXIT_USAGE,
+    Outcome,
+    ProgressBar,
+    finished,
+    interrupted,
+    recorded,
+    run_from_answer,
+    settle_timeout,
+    state_from_answer,
+)
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NOT_FOUND, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-FINAL_STATES = ('done', 'failed', 'cancelled')
-#: --client: seconds without ~/progress from a running node (it sends one at least every
-#: second) after which it counts as gone (killed, hung).
-NODE_SILENT = 5.0
+if TYPE_CHECKING:
+    from fivebar_calibration.calibration_node import CalibrationNode
 
-
-def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog='calibrate',
-        description='fivebar calibration: run the node, calibrate once, or drive a running node. '
-                    'ROS arguments (remaps, -p NAME:=VALUE, --params-file) go after --ros-args; '
-                    "the node's parameters are listed in the README and by ros2 param list.",
-        epilog='exit codes: 0 calibrated, 1 refused or failed, 2 bad arguments, 3 rig or node not '
-               'found within --wait, 130 interrupted (the run is cancelled first)')
-    mode = p.add_mutually_exclusive_group()
-    mode.add_argument('--once', action='store_true',
-                      help='run the node here, calibrate once, print the report and exit')
-    mode.add_argument('--client', action='store_true',
-                      help='start a calibration on a running node and follow it')
-    p.add_argument('--node', default=None,
-                   help='--client: the calibration node (default fivebar_calibration, '
-                        'relative to this namespace)')
-    p.add_argument('--wait', type=float, default=30.0, metavar='S',
-                   help='seconds to wait for the rig (or the node) to appear (default 30)')
-    p.add_argument('--timeout', type=float, default=0.0, metavar='S',
-                   help='give up (cancelling the run) after S seconds; 0 = no limit (default)')
-    p.add_argument('--corrected-pose', type=int, default=0, metavar='N',
-                   help='after success, print N corrected_pose messages of the driver')
-    p.add_argument('--json', action='store_true', help='print the result as JSON instead')
-    p.add_argument('--quiet', action='store_true', help='no progress bar')
-    p.add_argument('--verbose', action='store_true', help="--once: show the node's log")
-    return p
+__all__ = ['main', 'ProgressBar', 'EXIT_OK', 'EXIT_FAILED', 'EXIT_USAGE', 'EXIT_NOT_FOUND',
+           'EXIT_INTERRUPTED']
 
 
-def progress_line(state: str, point: int, total: int, eta: float, width: int = 30) -> str:
-    """A one-line progress bar: ``[#####-----]  12/49 sweeping  eta 8 s``."""
-    frac = point / total if total > 0 else 0.0
-    fill = int(round(width * min(max(frac, 0.0), 1.0)))
-    eta_text = f'eta {eta:.0f} s' if eta is not None and math.isfinite(eta) else ''
-    return f'[{"#" * fill}{"-" * (width - fill)}] {point:4d}/{total:<4d} {state:<13} {eta_text}'
+# -- interrupts -----------------------------------------------------------------------------------
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM arrived while the command could still cancel its run."""
 
 
-class ProgressBar:
-    """Progress on stderr: redrawn in place on a terminal, a line per change of state otherwise."""
+class Interrupts:
+    """SIGINT and SIGTERM, handled alike: the first raises ``Interrupted`` in the main thread
+    (where the command cancels and waits for the outcome); every later one, and any after
+    ``quiet()`` (the outcome is known, or being waited for), is only noted, so a script's
+    cleanup signalling the whole group cannot break the shutdown off."""
 
-    def __init__(self, enabled: bool = True, stream=None):
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.tty = hasattr(self.stream, 'isatty') and self.stream.isatty()
-        self._last: tuple | None = None
-        self._last_decile = -1
+    def __init__(self) -> None:
+        self.signal: str | None = None
+        self.event = threading.Event()
+        self._raising = True
 
-    def update(self, state: str, point: int, total: int, eta: float) -> None:
-        if not self.enabled:
-            return
-        key = (state, point, total)
-        if key == self._last:
-            return
-        if self.tty:
-            self.stream.write('\r' + progress_line(state, point, total, eta))
-            self.stream.flush()
-        else:
-            decile = int(10 * point / total) if total else 0
-            if self._last is None or state != self._last[0] or decile != self._last_decile:
-                self.stream.write(progress_line(state, point, total, eta) + '\n')
-                self.stream.flush()
-            self._last_decile = decile
-        self._last = key
+    def install(self) -> None:
+        # explicitly: a process started in the background of a script inherits SIGINT ignored
+        signal.signal(signal.SIGINT, self._on_signal)
+        signal.signal(signal.SIGTERM, self._on_signal)
 
-    def close(self) -> None:
-        if self.enabled and self.tty and self._last is not None:
-            self.stream.write('\n')
-            self.stream.flush()
+    def quiet(self) -> None:
+        self._raising = False
 
+    def _on_signal(self, signum, _frame) -> None:
+        if self.signal is None:
+            self.signal = signal.Signals(signum).name
+        self.event.set()
+        if self._raising:
+            self._raising = False
+            raise Interrupted(self.signal)
+
+
+INTERRUPTS = Interrupts()
+
+
+# -- output ---------------------------------------------------------------------------------------
 
 def _print_result(result: dict, as_json: bool) -> None:
     from fivebar_calibration import report
@@ -118,22 +110,37 @@ def _fail_line(message: str) -> None:
     print(f'calibrate: {message}', file=sys.stderr)
 
 
-def _raise_interrupt(signum, frame) -> None:
-    # the first signal starts the clean shutdown (cancel the run, stop the robot); a second
-    # one (a script's cleanup after Ctrl-C reached the whole group) must not break it off
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise KeyboardInterrupt()
+def emit(outcome: Outcome, as_json: bool) -> int:
+    """Print the outcome (the record on stdout, the line on stderr); its exit code. From here
+    on a signal is only noted: the outcome is what the node recorded and is being told."""
+    INTERRUPTS.quiet()
+    if outcome.result is not None:
+        _print_result(dict(outcome.result), as_json)
+    if outcome.line:
+        _fail_line(outcome.line)
+    sys.stdout.flush()
+    return outcome.code
 
+
+def emit_finished(outcome: Outcome, args: argparse.Namespace,
+                  poses: Callable[[], object]) -> int:
+    """``emit`` a run that ended by itself; then the corrected poses on success. A signal
+    that arrives meanwhile only ends the poses: the run completed before it."""
+    code = emit(outcome, args.json)
+    if code == EXIT_OK and args.corrected_pose > 0 and INTERRUPTS.signal is None:
+        poses()
+    if code == EXIT_OK and INTERRUPTS.signal is not None:
+        _fail_line(interrupted(outcome.result, started=True, found='done').line)
+    return code
+
+
+# -- ROS plumbing ---------------------------------------------------------------------------------
 
 def _init(ros_args: list[str]) -> None:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    # our own SIGINT/SIGTERM handling: a run is cancelled (robot stopped) before we exit
+    # our own SIGINT/SIGTERM handling (INTERRUPTS): a run is cancelled before we exit
     rclpy.init(args=['calibrate', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
-    # explicitly: a process started in the background of a script inherits SIGINT ignored
-    signal.signal(signal.SIGINT, _raise_interrupt)
-    signal.signal(signal.SIGTERM, _raise_interrupt)
 
 
 class Spinner:
@@ -171,8 +178,25 @@ class Spinner:
         self.executor.shutdown(timeout_sec=2.0)
 
 
-def _corrected_poses(node, topic: str, count: int, timeout: float) -> int:
-    """Print ``count`` corrected_pose messages; returns how many were printed."""
+def spin(node) -> Spinner:
+    from rclpy.executors import SingleThreadedExecutor
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    return Spinner(executor)
+
+
+def shutdown(spinner: Spinner | None, node) -> None:
+    """Stop spinning (callbacks drained), then destroy the node and the context."""
+    import rclpy
+    if spinner is not None:
+        spinner.stop()
+    if node is not None:
+        node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def corrected_poses(node, topic: str, count: int, timeout: float) -> int:
+    """Print ``count`` corrected_pose messages (fewer on a signal); how many were printed."""
     from geometry_msgs.msg import PoseStamped
 
     from fivebar_interfaces_py import qos
@@ -191,7 +215,8 @@ def _corrected_poses(node, topic: str, count: int, timeout: float) -> int:
     printed = 0
     try:
         with cond:
-            while printed < count and time.monotonic() < deadline:
+            while printed < count and time.monotonic() < deadline and \
+                    not INTERRUPTS.event.is_set():
                 if len(got) > printed:
                     m = got[printed]
                     print(f'{topic}: x = {m.pose.position.x * 1e3:.4f} mm, '
@@ -205,18 +230,18 @@ def _corrected_poses(node, topic: str, count: int, timeout: float) -> int:
     return printed
 
 
+# -- the three commands ---------------------------------------------------------------------------
+
 def run_node(ros_args: list[str]) -> int:
-    """``calibrate``: the node until Ctrl-C (ros2/demos talker style main)."""
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    """``calibrate``: the node until Ctrl-C or SIGTERM (ros2/demos talker style main)."""
+    from rclpy.executors import ExternalShutdownException
 
     from fivebar_calibration.calibration_node import CalibrationNode
-    _init(ros_args)
     node = spinner = None
     try:
+        _init(ros_args)
         node = CalibrationNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spinner = Spinner(executor)
+        spinner = spin(node)
         while not spinner.wait(0.2):
             pass
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -226,220 +251,121 @@ def run_node(ros_args: list[str]) -> int:
         get_logger('calibrate').fatal(str(exc))
         return EXIT_USAGE
     finally:
-        if node is not None:
-            _cancel_and_wait(node, 15.0)
-        _shutdown(spinner, node)
+        INTERRUPTS.quiet()
+        if node is not None and node.running:
+            node.cancel()
+            node.wait_idle(15.0)
+        shutdown(spinner, node)
     return EXIT_OK
 
 
-def _shutdown(spinner: Spinner | None, node) -> None:
-    """Stop spinning (callbacks drained), then destroy the node and the context."""
-    import rclpy
-    if spinner is not None:
-        spinner.stop()
-    if node is not None:
-        node.destroy_node()
-    rclpy.try_shutdown()
-
-
-def _cancel_and_wait(node, timeout: float) -> None:
-    if not node.running:
-        return
-    node.cancel()
-    node.wait_idle(timeout)
-
-
-def run_once(args: argparse.Namespace, ros_args: list[str]) -> int:
-    """``calibrate --once``."""
-    from rclpy.executors import SingleThreadedExecutor
-
-    from fivebar_calibration.calibration_node import CalibrationNode
-    if not args.verbose:
-        # the node's log would break up the progress bar; warnings and errors still show
-        ros_args = [*(ros_args or ['--ros-args']), '--log-level', 'warn']
-    _init(ros_args)
-    node = spinner = None
-    bar = ProgressBar(not args.quiet)
-    code = EXIT_FAILED
+def node_settle_timeout(node) -> float:
+    """``settle_timeout`` from the calibration node's own timeouts (defaults if unreadable)."""
+    from fivebar_interfaces_py import names
     try:
+        return settle_timeout(float(node.get_parameter(names.P_CAL_SERVICE_TIMEOUT).value),
+                              float(node.get_parameter(names.P_CAL_POINT_TIMEOUT).value))
+    except Exception:  # a node without them: the documented defaults
+        return settle_timeout(5.0, 30.0)
+
+
+class OnceRun:
+    """``calibrate --once``: the node in this process, one run, its outcome."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.node: CalibrationNode | None = None
+        self.spinner: Spinner | None = None
+        self.answer: tuple[bool, str] | None = None
+        self.bar = ProgressBar(not args.quiet)
+
+    def main(self, ros_args: list[str]) -> int:
+        from fivebar_calibration.calibration_node import CalibrationNode
+        if not self.args.verbose:
+            # the node's log would break up the progress bar; warnings and errors still show
+            ros_args = [*(ros_args or ['--ros-args']), '--log-level', 'warn']
         try:
-            node = CalibrationNode()
-        except ValueError as exc:
-            _fail_line(str(exc))
-            return EXIT_USAGE
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spinner = Spinner(executor)
+            _init(ros_args)
+            try:
+                self.node = CalibrationNode()
+            except ValueError as exc:
+                return emit(Outcome(EXIT_USAGE, str(exc)), self.args.json)
+            self.spinner = spin(self.node)
+            return self._calibrate()
+        except Interrupted:
+            self.bar.close()
+            return emit(self._settle('interrupted', EXIT_INTERRUPTED), self.args.json)
+        finally:
+            INTERRUPTS.quiet()
+            shutdown(self.spinner, self.node)
+
+    def _calibrate(self) -> int:
+        node, args = self.node, self.args
+        assert node is not None   # main() made it before calling this
         missing = node.wait_for_rig(args.wait)
         if missing:
-            _fail_line(f'{missing} not found within {args.wait:g} s')
-            return EXIT_NOT_FOUND
-        ok, message = node.start()
-        if not ok:
-            _fail_line(message)
-            return EXIT_FAILED
+            return emit(Outcome(EXIT_NOT_FOUND, f'{missing} not found within {args.wait:g} s'),
+                        args.json)
+        self.answer = node.start()
+        if not self.answer[0]:
+            return emit(Outcome(EXIT_FAILED, self.answer[1]), args.json)
         deadline = time.monotonic() + args.timeout if args.timeout > 0 else math.inf
         while node.running:
-            bar.update(*node.progress())
+            self.bar.update(*node.progress())
             if time.monotonic() > deadline:
-                bar.close()
-                node.cancel()
-                _cancel_and_wait(node, 15.0)
-                _fail_line(f'gave up after --timeout {args.timeout:g} s; the run was cancelled')
-                return EXIT_FAILED
+                self.bar.close()
+                return emit(self._settle(f'gave up after --timeout {args.timeout:g} s',
+                                         EXIT_FAILED), args.json)
             node.wait_progress(0.1)
-        bar.update(*node.progress())
-        bar.close()
-        result = node.last_result() or {}
-        _print_result(result, args.json)
-        if result.get('success'):
-            code = EXIT_OK
-            if args.corrected_pose > 0:
-                _corrected_poses(node, node.corrected_pose_topic, args.corrected_pose, 5.0)
-        else:
-            _fail_line(result.get('message', 'failed'))
-    except KeyboardInterrupt:
-        bar.close()
-        if node is not None and node.running:
-            _fail_line('interrupted: cancelling the calibration (the robot stops)')
-            _cancel_and_wait(node, 15.0)
-        code = EXIT_INTERRUPTED
-    finally:
-        _shutdown(spinner, node)
-    return code
+        INTERRUPTS.quiet()
+        self.bar.update(*node.progress())
+        self.bar.close()
+        outcome = finished(recorded(node.last_result()) or {})
+        return emit_finished(outcome, args, lambda: corrected_poses(
+            node, node.corrected_pose_topic, args.corrected_pose, 5.0))
 
-
-def run_client(args: argparse.Namespace, ros_args: list[str]) -> int:
-    """``calibrate --client``: start and follow a calibration on a running node."""
-    import rclpy
-    from diagnostic_msgs.msg import DiagnosticStatus
-    from rclpy.executors import SingleThreadedExecutor
-    from std_msgs.msg import String
-    from std_srvs.srv import Trigger
-
-    from fivebar_interfaces_py import conversions, names, qos
-    _init(ros_args)
-    node = rclpy.create_node('calibrate_client')
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    spinner = Spinner(executor)
-    cal = args.node or names.CALIBRATION_NODE
-    ns = node.get_namespace().rstrip('/')
-    cal = cal if cal.startswith('/') else f'{ns}/{cal}'
-    cond = threading.Condition()
-    state = {'progress': None, 'results': [], 'heard': time.monotonic()}
-
-    def on_progress(msg: DiagnosticStatus) -> None:
-        with cond:
-            state['progress'] = conversions.diagnostic_values(msg)
-            state['heard'] = time.monotonic()
-            cond.notify_all()
-
-    def on_result(msg: String) -> None:
-        try:
-            data = json.loads(msg.data)
-        except ValueError:
-            return
-        with cond:
-            state['results'].append(data)
-            cond.notify_all()
-
-    node.create_subscription(DiagnosticStatus, f'{cal}/progress', on_progress, qos.LATCHED)
-    node.create_subscription(String, f'{cal}/result', on_result, qos.LATCHED)
-    start = node.create_client(Trigger, f'{cal}/start')
-    cancel = node.create_client(Trigger, f'{cal}/cancel')
-    bar = ProgressBar(not args.quiet)
-    run_id = None
-    code = EXIT_FAILED
-
-    def call(client, timeout: float):
-        future = client.call_async(Trigger.Request())
-        end = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < end:
-            with cond:
-                cond.wait(0.05)
-        return future.result() if future.done() else None
-
-    try:
-        if not start.wait_for_service(timeout_sec=args.wait):
-            _fail_line(f'calibration node {cal} not found within {args.wait:g} s')
-            return EXIT_NOT_FOUND
-        answer = call(start, 120.0)
-        if answer is None:
-            _fail_line(f'no answer from {cal}/start')
-            return EXIT_FAILED
-        if not answer.success:
-            _fail_line(answer.message)
-            return EXIT_FAILED
-        if not args.quiet:
-            print(f'calibrate: {answer.message}', file=sys.stderr)
-        m = re.search(r'run (\S+?):', answer.message)
-        run_id = m.group(1) if m else None
-        deadline = time.monotonic() + args.timeout if args.timeout > 0 else math.inf
-        result = None
-        with cond:
-            state['heard'] = time.monotonic()
-        while result is None:
-            with cond:
-                for r in state['results']:
-                    if run_id is None or r.get('run') == run_id:
-                        result = r
-                p = state['progress']
-                silent = time.monotonic() - state['heard']
-                if result is None:
-                    cond.wait(0.1)
-            if result is None and silent > NODE_SILENT:
-                bar.close()
-                where = (f'{p.get(names.CAL_KEY_STATE, "?")}, point {p.get(names.CAL_KEY_POINT)} '
-                         f'of {p.get(names.CAL_KEY_TOTAL)}') if p else 'unknown state'
-                _fail_line(f'calibration node {cal} went silent during run {run_id} (no '
-                           f'progress for {silent:.0f} s; last: {where}): killed or hung')
-                return EXIT_FAILED
-            if p is not None and (run_id is None or p.get('run') == run_id):
-                bar.update(p.get(names.CAL_KEY_STATE, '?'), int(p.get(names.CAL_KEY_POINT, 0)),
-                           int(p.get(names.CAL_KEY_TOTAL, 0)),
-                           float(p.get(names.CAL_KEY_ETA, 'nan')))
-            if time.monotonic() > deadline and result is None:
-                call(cancel, 10.0)
-                _fail_line(f'gave up after --timeout {args.timeout:g} s; the run was cancelled')
-                return EXIT_FAILED
-        bar.close()
-        _print_result(result, args.json)
-        if result.get('success'):
-            code = EXIT_OK
-            if args.corrected_pose > 0:
-                driver = result.get('driver', f'{ns}/{names.DRIVER_NODE}')
-                topic = f'{driver.rsplit("/", 1)[0]}/{names.CORRECTED_POSE}'
-                _corrected_poses(node, topic, args.corrected_pose, 5.0)
-        else:
-            _fail_line(result.get('message', 'failed'))
-    except KeyboardInterrupt:
-        bar.close()
-        if run_id is not None:
-            _fail_line('interrupted: cancelling the calibration (the robot stops)')
-            call(cancel, 10.0)
-        code = EXIT_INTERRUPTED
-    finally:
-        _shutdown(spinner, node)
-    return code
+    def _settle(self, why: str, cancelled_code: int) -> Outcome:
+        """Cancel the run (if one is going on), wait for its final record, the outcome."""
+        INTERRUPTS.quiet()
+        node = self.node
+        if node is None:
+            return interrupted(None, started=False, why=why, cancelled_code=cancelled_code)
+        found = node.progress()[0]
+        if node.running:
+            _fail_line(f'{why}: cancelling the calibration (the robot stops)')
+            found = state_from_answer(node.cancel()[1]) or found
+        bound = node_settle_timeout(node)
+        result = node.last_result() if node.wait_idle(bound) else None
+        run_dir = run_from_answer(self.answer[1])[1] if self.answer else None
+        started = result is not None or node.running or bool(self.answer and self.answer[0])
+        return interrupted(recorded(result), started=started, found=found, waited=bound,
+                           run_dir=run_dir, why=why, cancelled_code=cancelled_code)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    own, ros_args = split_args(sys.argv[1:] if argv is None else argv)
-    p = parser()
+    INTERRUPTS.install()
+    args = None
     try:
-        args = p.parse_args(own)
-    except SystemExit as exc:  # -h (0) or a bad argument (2), as argparse decided
-        return int(exc.code or 0)
-    if args.node and not args.client:
-        p.print_usage(sys.stderr)
-        _fail_line('--node needs --client')
-        return EXIT_USAGE
-    if args.once:
-        return run_once(args, ros_args)
-    if args.client:
-        return run_client(args, ros_args)
-    return run_node(ros_args)
+        own, ros_args = split_args(sys.argv[1:] if argv is None else argv)
+        p = calibrate_parser()
+        try:
+            args = p.parse_args(own)
+        except SystemExit as exc:  # -h (0) or a bad argument (2), as argparse decided
+            return int(exc.code or 0)
+        if args.node and not args.client:
+            p.print_usage(sys.stderr)
+            _fail_line('--node needs --client')
+            return EXIT_USAGE
+        if args.once:
+            return OnceRun(args).main(ros_args)
+        if args.client:
+            from .calibrate_client import run_client
+            return run_client(args, ros_args)
+        return run_node(ros_args)
+    except Interrupted:   # before a command could start anything (argument parsing, imports)
+        if args is not None and not (args.once or args.client):
+            return EXIT_OK   # the node, stopped while it started: nothing to tell
+        return emit(interrupted(None, started=False), False)
 
 
 if __name__ == '__main__':

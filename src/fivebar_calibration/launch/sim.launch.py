@@ -1,11 +1,18 @@
 """The simulated rig and the calibration node, as scripts/run brings them up (for launch_ros).
 
-    ros2 launch fivebar_calibration sim.launch.py [namespace:=/robot1] [time_scale:=10.0]
+    ros2 launch fivebar_calibration sim.launch.py [namespace:=/robot1] [time_scale:=10.0] \
+        [mode:=displacement|absolute] [sim_profile:=paper_experiment]
     ros2 service call /fivebar_calibration/start std_srvs/srv/Trigger
 
 Driver (truth: the paper's experiment), interferometer (sigma 0.01 mm per axis, displacement
 mode, 1 kHz) and the calibration node, each in its own process, with the same parameters as
 scripts/run. Unlike scripts/run it does not start a calibration: call ``~/start``.
+
+One setting per concept, as scripts/run has them (FIVEBAR_MODE, FIVEBAR_PROFILE,
+FIVEBAR_TIME_SCALE): ``mode`` reaches the interferometer and the calibration (they must agree,
+or ``~/start`` refuses), ``sim_profile`` every simulated part (the driver's true robot and the
+interferometer's frame rotation), ``time_scale`` the driver. Plain ``Node`` actions only: the
+PyPI wheels lack the composition interfaces that composable nodes need.
 """
 
 from pathlib import Path
@@ -24,6 +31,7 @@ def generate_launch_description() -> LaunchDescription:
     namespace = LaunchConfiguration('namespace')
     time_scale = LaunchConfiguration('time_scale')
     profile = LaunchConfiguration('sim_profile')
+    mode = LaunchConfiguration('mode')
     return LaunchDescription([
         DeclareLaunchArgument('namespace', default_value='',
                               description='namespace of the rig, e.g. /robot1'),
@@ -31,7 +39,11 @@ def generate_launch_description() -> LaunchDescription:
                               description='simulated seconds per wall second'),
         DeclareLaunchArgument('sim_profile', default_value='paper_experiment',
                               description='the true robot (share/fivebar_driver/config/'
-                                          'sim_profiles)'),
+                                          'sim_profiles) or a YAML path: the driver and '
+                                          'the interferometer'),
+        DeclareLaunchArgument('mode', default_value='displacement',
+                              description='measurement mode, displacement | absolute: the '
+                                          'interferometer and the calibration'),
         Node(package='fivebar_driver', executable='driver', name='fivebar_driver',
              namespace=namespace, output='screen',
              parameters=[str(driver_config / 'driver.yaml'), {
@@ -41,9 +53,10 @@ def generate_launch_description() -> LaunchDescription:
         Node(package='fivebar_driver', executable='interferometer', name='interferometer',
              namespace=namespace, output='screen',
              parameters=[str(driver_config / 'interferometer.yaml'), {
-                 'mode': 'displacement', 'noise_sigma': [1.0e-5, 1.0e-5], 'rate': 1000.0}]),
+                 'mode': mode, 'sim_profile': profile, 'noise_sigma': [1.0e-5, 1.0e-5],
+                 'rate': 1000.0}]),
         Node(package='fivebar_calibration', executable='calibrate', name='fivebar_calibration',
              namespace=namespace, output='screen',
              parameters=[str(cal_config / 'calibration.yaml'), {
-                 'discovery_timeout': 30.0}]),
+                 'mode': mode, 'discovery_timeout': 30.0}]),
     ])
