@@ -98,18 +98,26 @@ def result_of(ros, results: list, run: str, timeout: float, topic: str) -> dict:
     return ros.wait(find, timeout, f'the result of run {run} on {topic}')
 
 
-class Calibration:
+class RigView:
+    """Test-side view of one driver and its interferometer in namespace ``ns``: their names,
+    the driver's status and joint states as received."""
+
+    def __init__(self, ros, ns: str = '', driver: str = names.DRIVER_NODE):
+        self.ros, self.ns = ros, ns
+        self.driver = f'{ns}/{driver}'
+        self.interferometer = f'{ns}/{names.INTERFEROMETER_NODE}'
+        self.status = ros.subscribe(DiagnosticStatus, f'{self.driver}/status', qos.LATCHED)
+        self.joints = ros.subscribe(JointState, f'{ns}/{names.JOINT_STATES}', qos.STATE)
+
+
+class Calibration(RigView):
     """Test-side view of one calibration node (and its rig) in namespace ``ns``."""
 
     def __init__(self, ros, ns: str = '', node: str = names.CALIBRATION_NODE):
-        self.ros, self.ns = ros, ns
+        super().__init__(ros, ns)
         self.node = f'{ns}/{node}'
-        self.driver = f'{ns}/{names.DRIVER_NODE}'
-        self.interferometer = f'{ns}/{names.INTERFEROMETER_NODE}'
         self.results = ros.subscribe(String, f'{self.node}/result', qos.LATCHED)
         self.progress = ros.subscribe(DiagnosticStatus, f'{self.node}/progress', qos.LATCHED)
-        self.joints = ros.subscribe(JointState, f'{ns}/{names.JOINT_STATES}', qos.STATE)
-        self.status = ros.subscribe(DiagnosticStatus, f'{self.driver}/status', qos.LATCHED)
 
     def start(self, timeout: float = 60.0):
         return self.ros.call(Trigger, f'{self.node}/start', timeout=timeout)

@@ -19,6 +19,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rig import RigView
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -41,15 +42,11 @@ def interferometer_args(*extra: str) -> list[str]:
             '-p', 'noise_sigma:=[0.0, 0.0]', '-p', 'resolution:=0.0', '-p', 'seed:=3', *extra]
 
 
-class Rig:
+class Rig(RigView):
     """Test-side view of one driver (and its interferometer) in namespace ``ns``."""
 
     def __init__(self, ros, ns: str = '', driver: str = names.DRIVER_NODE):
-        self.ros, self.ns = ros, ns
-        self.driver = f'{ns}/{driver}'
-        self.interferometer = f'{ns}/{names.INTERFEROMETER_NODE}'
-        self.status = ros.subscribe(DiagnosticStatus, f'{self.driver}/status', qos.LATCHED)
-        self.joints = ros.subscribe(JointState, f'{ns}/{names.JOINT_STATES}', qos.STATE)
+        super().__init__(ros, ns, driver)
         self.poses = ros.subscribe(PoseStamped, f'{ns}/{names.CORRECTED_POSE}', qos.STATE)
         self.truth = ros.subscribe(PointStamped, f'{ns}/{names.SIM_GROUND_TRUTH}', qos.STATE)
         self.measured = ros.subscribe(PointStamped, f'{ns}/{names.MEASURED_POSITION}',

@@ -266,16 +266,26 @@ def test_a_bug_inside_the_run_ends_it_as_a_failure_with_its_reason(tmp_path):
     assert report_of(run)['rows'] == 2 == sweep_rows(run)
 
 
-def test_progress_total_is_one_count_and_the_first_eta_is_of_the_right_order(tmp_path):
+def test_progress_total_is_one_count_and_the_first_eta_counts_the_dwell_of_every_point(
+        tmp_path):
     rig = FakeRig()
-    totals, etas = set(), []
+    # a rig that samples at 500 Hz: 10 samples dwell 20 ms at each of the 24 measurements
+    rig_info = rig.describe
 
-    def progress_probe(run):
-        totals.add(run.total)
-        etas.append(run.eta)
-    run, result, _ = calibrate(rig, settings(tmp_path), {'homing': progress_probe})
-    assert totals == {16 + 2 * 4} and result['state'] == DONE
-    assert np.isfinite(etas[0]) and etas[0] > 0
+    def slow_sensor(waits):
+        info = rig_info(waits)
+        info.rate, info.time_scale = 500.0, 10.0
+        return info
+    rig.describe = slow_sensor
+    seen = []
+
+    def probe(run):
+        seen.append((run.total, run.eta))
+    run, result, _ = calibrate(rig, settings(tmp_path), {'homing': probe})
+    (total, eta), = seen
+    assert total == 16 + 2 * 4 and result['state'] == DONE
+    assert eta >= total * 10 / 500.0, eta   # the old estimate divided the dwell by the points
+    assert eta < 60.0
 
 
 def test_the_procedure_module_imports_without_rclpy(tmp_path):

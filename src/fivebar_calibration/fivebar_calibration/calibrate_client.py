@@ -17,6 +17,7 @@ import sys
 import threading
 import time
 
+from . import cli_outcome as co
 from .calibrate_cli import (
     INTERRUPTS,
     Interrupted,
@@ -28,19 +29,6 @@ from .calibrate_cli import (
     emit_finished,
     shutdown,
     spin,
-)
-from .cli_outcome import (
-    EXIT_FAILED,
-    EXIT_INTERRUPTED,
-    EXIT_NOT_FOUND,
-    Outcome,
-    final_report,
-    finished,
-    interrupted,
-    recorded,
-    run_from_answer,
-    settle_timeout,
-    state_from_answer,
 )
 
 #: Seconds without ~/progress from a running node (it sends one at least every second) after
@@ -79,7 +67,7 @@ class ClientSession:
         self.start_future = None
         self.run_id: str | None = None
         self.run_dir: str | None = None
-        self.bound = settle_timeout(5.0, 30.0)
+        self.bound = co.settle_timeout(5.0, 30.0)
 
     # -- callbacks (executor thread) --------------------------------------------------------------
     def _on_progress(self, msg) -> None:
@@ -138,26 +126,26 @@ class ClientSession:
             if outcome is not None:
                 return emit(outcome, self.args.json)
             result = self._follow()
-            if isinstance(result, Outcome):
+            if isinstance(result, co.Outcome):
                 return emit(result, self.args.json)
             INTERRUPTS.quiet()
             self.bar.close()
-            return emit_finished(finished(result), self.args, lambda: self._poses(result))
+            return emit_finished(co.finished(result), self.args, lambda: self._poses(result))
         except Interrupted:
-            return emit(self._settle('interrupted', EXIT_INTERRUPTED), self.args.json)
+            return emit(self._settle('interrupted', co.EXIT_INTERRUPTED), self.args.json)
 
-    def _start(self) -> Outcome | None:
+    def _start(self) -> co.Outcome | None:
         """Call ``~/start``; an Outcome when the run was not started, else None."""
         if not self.start_client.wait_for_service(timeout_sec=self.args.wait):
-            return Outcome(EXIT_NOT_FOUND, f'calibration node {self.cal} not found within '
-                                           f'{self.args.wait:g} s')
+            return co.Outcome(co.EXIT_NOT_FOUND, f'calibration node {self.cal} not found '
+                                                 f'within {self.args.wait:g} s')
         from std_srvs.srv import Trigger
         self.start_future = self.start_client.call_async(Trigger.Request())
         answer = self._wait_future(self.start_future, START_TIMEOUT)
         if answer is None:
-            return Outcome(EXIT_FAILED, f'no answer from {self.cal}/start')
+            return co.Outcome(co.EXIT_FAILED, f'no answer from {self.cal}/start')
         if not answer.success:
-            return Outcome(EXIT_FAILED, answer.message)
+            return co.Outcome(co.EXIT_FAILED, answer.message)
         self._take_answer(answer.message)
         if not self.args.quiet:
             print(f'calibrate: {answer.message}', file=sys.stderr)
@@ -165,7 +153,7 @@ class ClientSession:
         return None
 
     def _take_answer(self, message: str) -> None:
-        self.run_id, self.run_dir = run_from_answer(message)
+        self.run_id, self.run_dir = co.run_from_answer(message)
 
     def _learn_timeouts(self) -> None:
         """The wait after a cancel, from the node's own service and point timeouts."""
@@ -178,12 +166,12 @@ class ClientSession:
             return
         res = self.call(self.params_client, CALL_TIMEOUT, GetParameters.Request(names=wanted))
         try:
-            self.bound = settle_timeout(*(float(parameter_value_to_python(v))
-                                          for v in res.values))
+            self.bound = co.settle_timeout(*(float(parameter_value_to_python(v))
+                                             for v in res.values))
         except (AttributeError, TypeError, ValueError):
             pass   # no answer, or not numbers: the defaults
 
-    def _follow(self) -> dict | Outcome:
+    def _follow(self) -> dict | co.Outcome:
         """Follow the run to its result; an Outcome when the node went silent or on --timeout."""
         from fivebar_interfaces_py import names
         timeout = self.args.timeout
@@ -197,9 +185,10 @@ class ClientSession:
             silent = self._silent()
             if silent > NODE_SILENT:
                 self.bar.close()
-                return Outcome(EXIT_FAILED, f'calibration node {self.cal} went silent during run '
-                                            f'{self.run_id} (no progress for {silent:.0f} s; '
-                                            f'last: {self._where()}): killed or hung')
+                return co.Outcome(co.EXIT_FAILED,
+                                  f'calibration node {self.cal} went silent during run '
+                                  f'{self.run_id} (no progress for {silent:.0f} s; '
+                                  f'last: {self._where()}): killed or hung')
             with self.cond:
                 p = self.progress
             if p is not None and (self.run_id is None or p.get('run') == self.run_id):
@@ -208,7 +197,7 @@ class ClientSession:
                                 int(p.get(names.CAL_KEY_TOTAL, 0)),
                                 float(p.get(names.CAL_KEY_ETA, 'nan')))
             if time.monotonic() > deadline:
-                return self._settle(f'gave up after --timeout {timeout:g} s', EXIT_FAILED)
+                return self._settle(f'gave up after --timeout {timeout:g} s', co.EXIT_FAILED)
             with self.cond:
                 self.cond.wait(0.1)
 
@@ -228,34 +217,34 @@ class ClientSession:
                         self.args.corrected_pose, 5.0)
 
     # -- after an interrupt or --timeout ---------------------------------------------------------
-    def _settle(self, why: str, cancelled_code: int) -> Outcome:
+    def _settle(self, why: str, cancelled_code: int) -> co.Outcome:
         """Cancel the run (if one was started or is being started), wait for the node's final
         record of it and derive the outcome from that record."""
         INTERRUPTS.quiet()
         self.bar.close()
         future = self.start_future
         if future is None:
-            return interrupted(None, started=False, why=why, cancelled_code=cancelled_code)
+            return co.interrupted(None, started=False, why=why, cancelled_code=cancelled_code)
         if self.run_id is None and future.done():
             answer = future.result()
             if answer is None or not answer.success:
-                return interrupted(None, started=False, why=why, cancelled_code=cancelled_code)
+                return co.interrupted(None, started=False, why=why, cancelled_code=cancelled_code)
             self._take_answer(answer.message)
         _fail_line(f'{why}: cancelling the calibration (the robot stops)')
         answer = self.call(self.cancel_client, CALL_TIMEOUT)
-        found = state_from_answer(answer.message if answer else None) or self._seen_state()
+        found = co.state_from_answer(answer.message if answer else None) or self._seen_state()
         if self.run_id is None:   # the ~/start answer is on its way: the run it started
             start = self._wait_future(future, self.bound)
             if start is None or not start.success:
                 reason = start.message if start is not None else 'no answer to ~/start'
-                return Outcome(cancelled_code, f'{why} before the run started ({reason}): '
-                                               'nothing adopted')
+                return co.Outcome(cancelled_code, f'{why} before the run started ({reason}): '
+                                                  'nothing adopted')
             self._take_answer(start.message)
         result, waited = self._wait_result()
         if result is None:
-            result = final_report(self.run_dir, self.run_id)
-        return interrupted(recorded(result), started=True, found=found, waited=waited,
-                           run_dir=self.run_dir, why=why, cancelled_code=cancelled_code)
+            result = co.final_report(self.run_dir, self.run_id)
+        return co.interrupted(co.recorded(result), started=True, found=found, waited=waited,
+                              run_dir=self.run_dir, why=why, cancelled_code=cancelled_code)
 
     def _wait_result(self) -> tuple[dict | None, float]:
         """(the run's final record, or None; seconds waited): up to ``self.bound`` s, less if
@@ -284,7 +273,7 @@ def run_client(args: argparse.Namespace, ros_args: list[str]) -> int:
         spinner = spin(node)
         return ClientSession(node, args).main()
     except Interrupted:   # before the session could start anything
-        return emit(interrupted(None, started=False), args.json)
+        return emit(co.interrupted(None, started=False), args.json)
     finally:
         INTERRUPTS.quiet()
         shutdown(spinner, node)
