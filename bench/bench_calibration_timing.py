@@ -47,10 +47,11 @@ def budget(result: dict, settle_wall: float, dwell: float, time_scale: float) ->
 
 
 def run(time_scale: float, publish_rate: float, rate: float, samples: int, settle: float,
-        latency: float) -> tuple[dict, dict]:
+        latency: float, driver_extra: dict | None = None) -> tuple[dict, dict]:
+    """``driver_extra``: more driver parameters (another backend, e.g. bench/bench_cia402.py)."""
     driver = {'sim_profile': 'paper_experiment', 'time_scale': time_scale,
               'publish_rate': publish_rate, 'max_velocity': VMAX, 'max_acceleration': AMAX,
-              'sim_seed': 1}
+              'sim_seed': 1, **(driver_extra or {})}
     interferometer = {'rate': rate, 'seed': 2, 'mode': 'displacement'}
     calibration = {'grid_size': GRID, 'half_width': HALF, 'samples_per_point': samples,
                    'settle_time': settle, 'sensor_latency': latency, 'verify': False,

@@ -277,7 +277,8 @@ def test_hardware_factory_builds_the_sim_backend_from_parameters():
     hw = hardware.backend_kind(hardware.MOTOR_BACKENDS, 'sim').create(values.__getitem__)
     assert isinstance(hw.motors, MotorBackend) and hw.simulation is hw.motors.simulation
     assert hw.status == {'sim_profile': 'paper_simulation'}
-    with pytest.raises(hardware.BackendError, match=r"unknown backend 'canopen' \(known: sim\)"):
+    with pytest.raises(hardware.BackendError,
+                       match=r"unknown backend 'canopen' \(known: sim, cia402\)"):
         hardware.backend_kind(hardware.MOTOR_BACKENDS, 'canopen')
     values['sim_profile'] = 'no_such_profile'
     with pytest.raises(hardware.BackendError, match='unknown simulation profile'):

@@ -517,3 +517,21 @@ def test_sigint_and_sigterm_stop_both_nodes_cleanly_while_publishing_fast(
         assert 'Traceback' not in log and 'RCLError' not in log, log
         assert f'{sig.name}: ' in log, log
     assert f'{driver_signal.name}: robot stopped (move stopped), motors deactivated' in drv.log()
+
+
+@pytest.mark.parametrize('args, text', [
+    (('-p', 'can_interface:=socketcan', '-p', 'can_channel:=fivebar_none', '-p',
+      'time_scale:=1.0'), "cannot open CAN socketcan channel 'fivebar_none': "),
+    (('-p', 'node_ids:=[1, 1]'), 'node_ids must be two different CANopen node ids 1..127, got '
+     '[1, 1]'),
+    (('-p', 'homing_method:=7'), 'bad start value for homing_method: '),
+    (('-p', 'can_interface:=socketcan', '-p', 'time_scale:=50.0'),
+     'time_scale must be 1.0 with real drives'),
+])
+def test_cia402_bad_start_configuration_stops_with_one_line(spawn, args, text):
+    """The CANopen backend: a bus that cannot be opened or a wrong setting is one FATAL line."""
+    proc = spawn('fivebar_driver', 'driver', '--ros-args', '-p', 'backend:=cia402', *args)
+    code = proc.proc.wait(60)
+    log = proc.log()
+    assert code == 1 and text in log and '[FATAL]' in log, log
+    assert 'Traceback' not in log and len(log.strip().splitlines()) == 1, log

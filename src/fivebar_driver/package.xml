@@ -17,6 +17,8 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- the cia402 backend needs canopen 2.4.1 and python-can 4.6.1: pinned in
+       requirements-py.txt and installed by scripts/setup (no rosdep keys are declared for them) -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -14,6 +14,8 @@ setup(
         ('share/' + package_name + '/config', glob('../../config/*.yaml')),
         ('share/' + package_name + '/config/sim_profiles',
          glob('../../config/sim_profiles/*.yaml')),
+        # the EDS of the simulated CiA 402 drives (and the default for the cia402 backend)
+        ('share/' + package_name + '/config', ['config/fivebar_cia402.eds']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -22,12 +22,15 @@ import numpy as np
 
 @dataclass
 class MotorCommand:
-    """Setpoint (rad from the counter's zero) with feed-forward velocity, or a homing request."""
+    """Setpoint (rad from the counter's zero) with feed-forward velocity, or a homing request,
+    or a fault reset (``reset_fault``: clear a latched ``MotorState.fault`` where the drive
+    allows it)."""
 
     position: np.ndarray | None = None
     velocity: np.ndarray | None = None
     home: bool = False
     abort_homing: bool = False
+    reset_fault: bool = False
 
 
 @dataclass
@@ -38,7 +41,7 @@ class MotorState:
     homed: bool = False                    # the counter was zeroed on an index by homing
     homing_done: bool = False              # a homing sequence finished in this read
     switch_to_index: np.ndarray = field(default_factory=lambda: np.zeros(2))  # rad, measured
-    fault: str = ''
+    fault: str = ''                        # one line; latched: no motion until reset_fault
 
 
 @dataclass(frozen=True)
@@ -48,6 +51,11 @@ class BackendConfig:
     counts_per_revolution: int = 2 ** 22
     index_per_revolution: int = 64
     homing_velocity: float = 0.5           # rad/s
+    homing_acceleration: float = 20.0      # rad/s^2
+
+
+class BackendError(ValueError):
+    """A backend that cannot be built or started; the message is one line."""
 
 
 @runtime_checkable

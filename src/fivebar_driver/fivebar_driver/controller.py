@@ -107,7 +107,9 @@ class Controller:
 
     # -- checks ----------------------------------------------------------------------------
     def busy_reason(self) -> str | None:
-        """Why a command cannot start now (state), or None."""
+        """Why a command cannot start now (a drive fault, the state), or None."""
+        if self.reading.fault:
+            return f'drive fault: {self.reading.fault}; call ~/reset_fault'
         if self.state == UNHOMED:
             return 'not homed: call ~/home first'
         if self.state == HOMING:
@@ -175,6 +177,8 @@ class Controller:
         return self.move_joints(q)
 
     def start_homing(self) -> str | None:
+        if self.reading.fault:
+            return self.busy_reason()
         if self.state == HOMING:
             return 'homing in progress'
         if self.state == MOVING:
@@ -182,6 +186,20 @@ class Controller:
         self.backend.write(MotorCommand(home=True))
         self.state = HOMING
         return None
+
+    def reset_fault(self) -> tuple[bool, str]:
+        """Clear a latched drive fault where the drives allow it: (success, what happened)."""
+        before = self.reading.fault
+        if not before:
+            return True, 'no fault to reset'
+        self.backend.write(MotorCommand(reset_fault=True))
+        self.reading = self.backend.read(0.0)
+        if self.reading.fault:
+            return False, f'fault not reset: {self.reading.fault}'
+        note = ''
+        if self.state == IDLE and not self.reading.homed:
+            self.state, note = UNHOMED, '; not homed: call ~/home'  # a drive lost its zero
+        return True, f'fault reset ({before}){note}'
 
     def stop(self) -> str:
         """Stop: brake along the path while moving, abort homing; returns what was done."""
@@ -233,9 +251,10 @@ class Controller:
     def update(self, period: float) -> list:
         """One control cycle of ``period`` simulated seconds; returns events.
 
-        Events: ``('homed', HomingResult)``, ``('move_done', None)``.
+        Events: ``('homed', HomingResult)``, ``('move_done', None)``, ``('fault', text)`` when
+        the drives' fault appears, changes or clears ('').
         """
-        events: list[tuple[str, HomingResult | None]] = []
+        events: list[tuple[str, HomingResult | str | None]] = []
         self.cycle_plan = None
         if self.state == MOVING and self._traj is not None:
             if self.plan is None or self.plan.period != period:
@@ -248,7 +267,17 @@ class Controller:
                                             velocity=plan.velocity[plan.index]))
             self.cycle_plan = plan
         reading = self.backend.read(period)
+        fault = reading.fault
+        if fault != self.reading.fault:
+            events.append(('fault', fault))
         self.reading = reading
+        if fault:
+            # the drives stopped: a move ends where it is, homing fails
+            self._traj, self.plan = None, None
+            if self.state == HOMING:
+                events.append(('homed', HomingResult(False, f'homing failed: {fault}')))
+            self.state = IDLE if self.state in (IDLE, MOVING) else UNHOMED
+            return events
         if self.state == MOVING and self.plan is not None and \
                 self.plan.index == len(self.plan) - 1:
             self._traj = None
@@ -264,7 +293,8 @@ class Controller:
         risky = motor.index_risk(d, self.index_spacing, self.limits.index_margin)
         self.index_risk = bool(np.any(risky))
         text = ', '.join(f'{n} switch-to-index {_deg(x)}'
-                         for n, x in zip(JOINT_NAMES, d, strict=True))
+                         for n, x in zip(JOINT_NAMES, d, strict=True)) \
+            if np.all(np.isfinite(d)) else 'switch-to-index not measured by the drives'
         if self.index_risk:
             which = ', '.join(n for n, r in zip(JOINT_NAMES, risky, strict=True) if r)
             risk = (f'index-slip risk on {which}: the switch triggers within index_margin '

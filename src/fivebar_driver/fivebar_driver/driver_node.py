@@ -48,8 +48,8 @@ from fivebar_interfaces_py.parameters import (
 
 SUMMARY = ('fivebar_driver: five-bar robot driver (incremental encoders, 64-index homing, '
            'trapezoidal moves) over a motor backend.\nTopics: joint_states, corrected_pose, '
-           '~/status (pub; sim/ground_truth with the sim backend); joint_command, target_pose '
-           '(sub). Services: ~/home, ~/stop.')
+           '~/status (pub; sim/ground_truth with a simulated backend); joint_command, target_pose '
+           '(sub). Services: ~/home, ~/stop, ~/reset_fault.')
 LOOP_DIAGNOSTICS_PERIOD = 1.0  # s
 LIMIT_PARAMS = (names.P_MAX_VELOCITY, names.P_MAX_ACCELERATION, names.P_JOINT_LOWER,
                 names.P_JOINT_UPPER, names.P_SINGULARITY_MARGIN, names.P_INDEX_MARGIN,
@@ -63,8 +63,9 @@ def _bool(flag: bool) -> str:
 
 
 class DriverNode(Node):
-    def __init__(self) -> None:
-        super().__init__(names.DRIVER_NODE)
+    def __init__(self, **kwargs: Any) -> None:
+        """``kwargs`` go to ``Node`` (an in-process test's context, parameter overrides)."""
+        super().__init__(names.DRIVER_NODE, **kwargs)
         declare_parameters(self, (hardware.backend_param(hardware.MOTOR_BACKENDS),
                                   *params.DRIVER_PARAMS))
         self.bounds = params.GeometryBounds(
@@ -130,9 +131,15 @@ class DriverNode(Node):
             hw = kind.create(self._value)
         except hardware.BackendError as exc:
             raise StartupError(str(exc)) from None
-        hw.motors.configure(BackendConfig(counts_per_revolution=cpr, index_per_revolution=n_index,
-                                          homing_velocity=self._value(names.P_HOMING_VELOCITY)))
-        hw.motors.activate()
+        try:
+            hw.motors.configure(BackendConfig(
+                counts_per_revolution=cpr, index_per_revolution=n_index,
+                homing_velocity=self._value(names.P_HOMING_VELOCITY),
+                homing_acceleration=self._value(names.P_MAX_ACCELERATION)))
+            hw.motors.activate()
+        except hardware.BackendError as exc:
+            hw.close()
+            raise StartupError(str(exc)) from None
         return hw
 
     def _create_endpoints(self) -> None:
@@ -161,6 +168,7 @@ class DriverNode(Node):
         self.create_service(Trigger, names.HOME, self._on_home,
                             callback_group=ReentrantCallbackGroup())
         self.create_service(Trigger, names.STOP, self._on_stop)
+        self.create_service(Trigger, names.RESET_FAULT, self._on_reset_fault)
 
     def close(self, reason: str = 'shutdown') -> None:
         """Stop the robot, then the loop (the node is destroyed next, the context after it).
@@ -169,6 +177,7 @@ class DriverNode(Node):
         """
         done = self.controller.halt()
         self.backend.deactivate()
+        self.hardware.close()
         for timer in (self.timer, self.diag_timer):
             if timer is not None:
                 self.destroy_timer(timer)
@@ -287,6 +296,9 @@ class DriverNode(Node):
         for kind, result in events:
             if kind == 'homed':
                 self._finish_home(result)
+            elif kind == 'fault' and result:
+                self.get_logger().error(f'drive fault: {result}; motion refused until '
+                                        '~/reset_fault')
         if events:
             self._publish_status()
 
@@ -345,6 +357,15 @@ class DriverNode(Node):
         for w in waiters:
             w.set_result(result)
 
+    def _on_reset_fault(self, request: Trigger.Request,
+                        response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self.controller.reset_fault()
+        if response.success:
+            self.get_logger().info(f'reset_fault: {response.message}')
+        self._record('reset_fault', None if response.success else response.message,
+                     f': {response.message}')
+        return response
+
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         was_homing = self.controller.state == HOMING
         response.message = self.controller.stop()
@@ -400,6 +421,7 @@ class DriverNode(Node):
                 [float(x) for x in g[names.P_LINK_LENGTHS_EXTENDED]],
             names.DRIVER_KEY_CALIBRATION_FILE: self.calibration_status,
             names.DRIVER_KEY_BACKEND: self._value(names.P_BACKEND),
+            names.DRIVER_KEY_FAULT: c.reading.fault,
             **self.hardware.status,
         }
         level, message = DiagnosticStatus.OK, c.state
@@ -409,6 +431,8 @@ class DriverNode(Node):
             level, message = DiagnosticStatus.WARN, f'{c.state}; index-slip risk'
         if self.calibration_status.startswith('error'):
             level, message = DiagnosticStatus.ERROR, f'{message}; calibration file not adopted'
+        if c.reading.fault:
+            level, message = DiagnosticStatus.ERROR, f'fault: {c.reading.fault}'
         key = (level, message, tuple(map(str, values.values())))
         if key == self._last_status:
             return

@@ -16,17 +16,13 @@ from dataclasses import dataclass, field
 from typing import Generic, TypeVar
 
 from fivebar_driver import params
-from fivebar_driver.backend import MotorBackend
+from fivebar_driver.backend import BackendError, MotorBackend
 from fivebar_driver.interferometer_model import SimulatedInterferometer
 from fivebar_driver.profiles import ProfileError, load_profile
 from fivebar_driver.sensor import ParameterReader, SensorBackend
 from fivebar_driver.sim_motors import SimulatedMotorBackend, SimulationSide
 from fivebar_interfaces_py import names
 from fivebar_interfaces_py.param_spec import ParamSpec
-
-
-class BackendError(ValueError):
-    """A backend that cannot be built from the parameters; the message is one line."""
 
 
 @dataclass
@@ -37,6 +33,13 @@ class MotorHardware:
     simulation: SimulationSide | None = None       # the plant's truth: simulated motors only
     status: dict[str, str] = field(default_factory=dict)  # extra ~/status values
     label: str = ''                                # for the ready line
+    closers: list[Callable[[], None]] = field(default_factory=list)  # buses, threads
+
+    def close(self) -> None:
+        """Release what the hardware holds (after ``deactivate``): buses, threads."""
+        closers, self.closers = self.closers, []
+        for close in closers:
+            close()
 
 
 @dataclass
@@ -86,9 +89,40 @@ def _sim_sensor(read: ParameterReader) -> SensorHardware:
     return SensorHardware(sensor, sensor, f'simulated, profile rotation {rotation:g} rad')
 
 
+def _cia402_motors(read: ParameterReader) -> MotorHardware:
+    # canopen is imported only by the nodes that run this backend
+    from fivebar_driver import cia402, sim_cia402
+    s = cia402.settings_from(
+        read(names.P_CAN_INTERFACE), read(names.P_CAN_CHANNEL), read(names.P_NODE_IDS),
+        cia402.find_eds(read(names.P_EDS_FILE)), read(names.P_HOMING_METHOD),
+        read(names.P_SYNC_PERIOD), read(names.P_HEARTBEAT_TIMEOUT))
+    virtual = s.interface == names.CAN_VIRTUAL
+    if (s.sync_period > 0 or not virtual) and read(names.P_TIME_SCALE) != 1.0:
+        raise BackendError('time_scale must be 1.0 with ' + (
+            f'sync_period {s.sync_period:g} s (the drives keep their own clock)' if virtual
+            else 'real drives (can_interface socketcan)'))
+    status = {names.DRIVER_KEY_CAN: f'{s.interface} {s.channel}, nodes {s.node_ids[0]} '
+                                    f'{s.node_ids[1]}, homing method {s.homing_method}'}
+    label = f'CiA 402 drives on {s.bus_text} ({status[names.DRIVER_KEY_CAN]})'
+    motors = cia402.Cia402Backend(s)
+    if not virtual:
+        return MotorHardware(motors, None, status, label, [motors.close])
+    profile = _profile(read(names.P_SIM_PROFILE))
+    rig = sim_cia402.SimulatedCia402Rig(
+        profile, s.channel, s.node_ids, s.eds, read(names.P_COUNTS_PER_REV),
+        read(names.P_INDEX_PER_REV), read(names.P_SWITCH_SIGMA), _seed(read(names.P_SIM_SEED)))
+    status[names.DRIVER_KEY_SIM_PROFILE] = profile.name
+    return MotorHardware(motors, rig.simulation, status,
+                         f'{label}, simulated drives, profile {profile.name}',
+                         [motors.close, rig.close])
+
+
 MOTOR_BACKENDS: dict[str, BackendKind[MotorHardware]] = {
     names.BACKEND_SIM: BackendKind(_sim_motors, params.SIM_MOTOR_PARAMS,
                                    'simulated motors driving the true robot of sim_profile'),
+    names.BACKEND_CIA402: BackendKind(_cia402_motors, params.CIA402_MOTOR_PARAMS,
+                                      'CANopen CiA 402 drives (can_interface virtual: simulated '
+                                      'ones driving the true robot of sim_profile)'),
 }
 SENSOR_BACKENDS: dict[str, BackendKind[SensorHardware]] = {
     names.BACKEND_SIM: BackendKind(_sim_sensor, params.SIM_SENSOR_PARAMS,

@@ -106,6 +106,35 @@ SIM_MOTOR_PARAMS = (
               (0.0, 0.1)),
 )
 
+#: Parameters of the CANopen CiA 402 drives (backend 'cia402'), declared only for that backend;
+#: with can_interface 'virtual' the simulated drives also take SIM_MOTOR_PARAMS.
+CIA402_MOTOR_PARAMS = (
+    ParamSpec(names.P_CAN_INTERFACE, names.CAN_VIRTUAL,
+              "python-can interface: 'virtual' starts simulated drives in this process on an "
+              "in-process bus; 'socketcan' talks to real drives", read_only=True,
+              choices=names.CAN_INTERFACES),
+    ParamSpec(names.P_CAN_CHANNEL, 'can0',
+              'CAN channel: the SocketCAN interface (bitrate set with ip link), or the name of '
+              'the virtual bus', read_only=True),
+    ParamSpec(names.P_NODE_IDS, [1, 2], 'CANopen node ids of the drives of motor_1, motor_2',
+              '1', read_only=True, length=(2,), type='integer[]'),
+    ParamSpec(names.P_EDS_FILE, '',
+              "the drives' EDS file (object dictionary); empty = share/fivebar_driver/config/"
+              'fivebar_cia402.eds', read_only=True),
+    ParamSpec(names.P_HOMING_METHOD, 4,
+              'CiA 402 homing method (0x6098): 3/4 positive home switch, then the index below/'
+              'above its edge; 5/6 negative switch, index above/below; 4 = the paper',
+              '1', (3, 6), read_only=True),
+    ParamSpec(names.P_SYNC_PERIOD, 0.0,
+              'SYNC period: 0 = one SYNC per control cycle, right after the setpoints; > 0 = '
+              'SYNC from the CAN interface at this period (real drives, time_scale 1)', 's',
+              (0.0, 0.1), read_only=True),
+    ParamSpec(names.P_HEARTBEAT_TIMEOUT, 0.5,
+              'a drive whose heartbeat (0x1017, set to a quarter of this) is missing this long '
+              'is a fault', 's', (0.01, 10.0), read_only=True),
+    *SIM_MOTOR_PARAMS,
+)
+
 INTERFEROMETER_PARAMS = (
     ParamSpec(names.P_MODE, measurement.DISPLACEMENT,
               'displacement (since the last ~/zero) or absolute (base-frame positions)',

@@ -13,7 +13,7 @@ has nothing of the kind to provide. No rclpy here.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -130,6 +130,15 @@ class SimulatedMotorBackend:
 TruthCallback = Callable[[Any, np.ndarray], None]
 
 
+class Plant(Protocol):
+    """A simulated plant's truth, as ``SimulationSide`` reads it (``SimulatedMotorBackend``,
+    ``sim_cia402``'s drives)."""
+
+    def true_angles(self) -> np.ndarray: ...
+
+    def ground_truth(self, offsets: np.ndarray | None = None) -> np.ndarray: ...
+
+
 class SimulationSide:
     """The simulated plant's own output, off the hardware seam: its true end point.
 
@@ -139,7 +148,7 @@ class SimulationSide:
     moves. That keeps the 1 kHz loop free of per-cycle kinematics.
     """
 
-    def __init__(self, backend: SimulatedMotorBackend):
+    def __init__(self, backend: Plant):
         self._backend = backend
         self._publish: TruthCallback | None = None
         self._plan_version: int | None = None

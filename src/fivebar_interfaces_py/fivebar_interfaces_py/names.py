@@ -26,6 +26,7 @@ DRIVER_STATUS = '~/status'               # diagnostic_msgs/DiagnosticStatus (pub
 # Driver services (std_srvs/Trigger)
 HOME = '~/home'
 STOP = '~/stop'
+RESET_FAULT = '~/reset_fault'            # clear a latched drive fault (cia402 backend)
 # Driver motion-request services answer whether a command was accepted (std_srvs/Trigger is
 # used only for home/stop; commands go over the topics above and their outcome on ~/status).
 
@@ -40,6 +41,7 @@ CAL_START = '~/start'                    # std_srvs/Trigger
 CAL_CANCEL = '~/cancel'                  # std_srvs/Trigger
 CAL_PROGRESS = '~/progress'              # diagnostic_msgs/DiagnosticStatus
 CAL_RESULT = '~/result'                  # std_msgs/String (JSON), transient local
+CAL_SWEEP_META = '~/sweep_meta'          # std_msgs/String (JSON): in the run's bag only
 
 # Driver parameters (SI)
 P_HOME_POSITION = 'home_position'        # double[2], rad
@@ -112,6 +114,7 @@ P_CAL_VERIFY_POINTS = 'verify_points'    # int
 P_CAL_VERIFY_LIST = 'verify_list'        # double[2M], m
 P_CAL_OUTPUT_DIR = 'output_dir'          # string ('' = $ROS_HOME/fivebar_calibration[/ns])
 P_CAL_PLOTS = 'plots'                    # bool
+P_CAL_RECORD_BAG = 'record_bag'          # bool: record each run as a rosbag2 (MCAP)
 P_CAL_DRIVER_NODE = 'driver_node'        # string (read only)
 P_CAL_INTERFEROMETER_NODE = 'interferometer_node'  # string (read only)
 P_CAL_ID_HOME = 'identified_home_position'  # double[2], rad (output)
@@ -130,6 +133,18 @@ CAL_KEY_RUNNING = 'running'              # true|false
 # seam; fivebar_driver.hardware maps each choice to its factory.
 P_BACKEND = 'backend'
 BACKEND_SIM = 'sim'                      # the simulated rig (sim_profile)
+BACKEND_CIA402 = 'cia402'                # CANopen CiA 402 drives (driver only)
+# Parameters of the cia402 backend (read only)
+P_CAN_INTERFACE = 'can_interface'        # CAN_INTERFACES
+P_CAN_CHANNEL = 'can_channel'            # string: 'can0', or a virtual channel's name
+P_NODE_IDS = 'node_ids'                  # integer[2]: CANopen node ids of motor_1, motor_2
+P_EDS_FILE = 'eds_file'                  # string: the drives' EDS ('' = the packaged one)
+P_HOMING_METHOD = 'homing_method'        # int, CiA 402 homing method 3..6
+P_SYNC_PERIOD = 'sync_period'            # double, s (0 = one SYNC per control cycle)
+P_HEARTBEAT_TIMEOUT = 'heartbeat_timeout'  # double, s
+CAN_VIRTUAL = 'virtual'                  # python-can in-process bus: simulated drives
+CAN_SOCKETCAN = 'socketcan'              # Linux SocketCAN: real drives
+CAN_INTERFACES = (CAN_VIRTUAL, CAN_SOCKETCAN)
 
 # Text values of boolean diagnostics/status entries
 FLAG_TRUE = 'true'
@@ -149,6 +164,8 @@ DRIVER_KEY_LINK_LENGTHS_EXTENDED = 'link_lengths_extended'  # m, five values or 
 DRIVER_KEY_CALIBRATION_FILE = 'calibration_file_status'  # 'none' | 'loaded ...' | 'error: ...'
 DRIVER_KEY_BACKEND = 'backend'           # P_BACKEND choice the driver runs on
 DRIVER_KEY_SIM_PROFILE = 'sim_profile'   # simulation profile name (sim backend only)
+DRIVER_KEY_FAULT = 'fault'               # '' or the one-line drive fault (motion refused)
+DRIVER_KEY_CAN = 'can_bus'               # cia402 backend: interface, channel, node ids
 # Driver states (values of DRIVER_KEY_STATE and of LOOP_KEY_STATE)
 STATE_UNHOMED = 'unhomed'
 STATE_HOMING = 'homing'
