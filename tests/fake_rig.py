@@ -21,6 +21,7 @@ from fivebar_calibration import rig_rules as rules
 from fivebar_calibration import sampling
 from fivebar_calibration.rig_port import (
     CancelledError,
+    DiagStatus,
     RefusedError,
     RigInfo,
     RunError,
@@ -57,6 +58,7 @@ class FakeRig:
                             '1.406 deg')
         self.lag = False               # the sensor keeps showing the previous point
         self._last = np.zeros(2)
+        self.clock_ns = 1_000_000_000   # the sensor's stamps: one sample a microsecond (rate)
         self.waits = Waits()
         self.expected: dict | None = None
         self.hooks: dict[tuple[str, int], Callable[[FakeRig], None]] = {}
@@ -172,7 +174,9 @@ class FakeRig:
         window = sampling.SampleWindow(0.0, spec.count, mad_k=spec.mad_k,
                                        max_abs=spec.max_reading)
         while not window.done():
-            window.offer(1.0, self._last + self.rng.normal(0.0, self.sigma, 2))
+            self.clock_ns += 1000
+            window.offer(self.clock_ns * 1e-9, self._last + self.rng.normal(0.0, self.sigma, 2),
+                         self.clock_ns)
         try:
             return window.reading()
         except sampling.SamplingError as exc:
@@ -232,6 +236,15 @@ class FakeRig:
 
     def rejected_messages(self) -> dict[str, int]:
         return {'joint_states': 0, 'measured_position': 0}
+
+    def sensor_status(self) -> DiagStatus | None:
+        values = {names.DIAG_MODE: self.mode,
+                  names.DIAG_ZEROED: names.FLAG_TRUE if self.epoch else names.FLAG_FALSE,
+                  names.DIAG_BEAM: names.BEAM_OK if self.beam_ok else names.BEAM_INTERRUPTED,
+                  names.DIAG_ZERO_EPOCH: str(self.epoch),
+                  names.DIAG_NOISE_SIGMA: f'{self.sigma!r},{self.sigma!r}'}
+        return DiagStatus('/fake_interferometer', 0 if self.beam_ok else 2, 'measuring',
+                            values)
 
 
 def refuse(message: str, kind: type = RunError) -> Callable[[FakeRig], None]:

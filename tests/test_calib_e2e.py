@@ -78,6 +78,16 @@ def test_good_path_adopts_near_truth_values_writes_files_and_refuses_a_second_st
         assert Path(files[key]).is_file(), key
     report = json.loads(Path(files['report_json']).read_text())
     assert report['provenance']['config_hash'] and report['provenance']['git_commit']
+    # the run's bag holds the sweep of its CSV, to the bit (RosRig's raw samples and stamps);
+    # the exports lie beside calibration.yaml
+    from fivebar_calibration import exports
+    from fivebar_calibration.bag_read import read_bag
+    from_bag = read_bag(files['bag'])
+    assert np.array_equal(from_bag.meas, sweep_file.meas)
+    assert np.array_equal(from_bag.dq, sweep_file.dq)
+    assert np.array_equal(from_bag.std, sweep_file.std)
+    for fmt, name in exports.FILES.items():
+        assert Path(files[f'export_{fmt}']) == out / name
     assert (out / 'latest').resolve() == Path(files['report_json']).parent.resolve()
     assert 'Traceback' not in cal_proc.log()
 

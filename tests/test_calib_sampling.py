@@ -75,3 +75,17 @@ def test_a_reading_that_does_not_follow_the_robot_is_caught():
     stale = sampling.follows(step, np.array([1e-6, 0.0]), 1e-6)     # still the last point
     assert stale and 'moved 0.001 mm where the target moved 8.000 mm' in stale
     assert sampling.follows(np.zeros(2), np.full(2, 5e-6), 1e-6) is None  # noise only
+
+
+def test_a_windows_reading_keeps_its_raw_samples_and_their_exact_stamps():
+    w = sampling.SampleWindow(start=1.0, count=4)
+    stamps = [1_700_000_000_123_456_789 + k for k in range(5)]
+    w.offer(0.5, (9.0, 9.0))                       # early: not among the samples
+    for k, ns in enumerate(stamps):
+        w.offer(ns * 1e-9, None if k == 2 else (0.01 + 1e-7 * k, 0.02), ns)
+    r = w.reading()
+    assert r.stamps.tolist() == stamps             # ns, exact (a float s would not be)
+    assert r.samples.shape == (5, 2) and np.isnan(r.samples[2]).all()
+    again = sampling.average(r.samples, 4)         # what identify does with a run's bag
+    assert np.array_equal(again.mean, r.mean) and np.array_equal(again.std, r.std)
+    assert r.nonfinite == 1 and again.nonfinite == 1

@@ -34,9 +34,10 @@ def settings(tmp_path, **kw) -> cfg.Settings:
     return cfg.Settings(**base)
 
 
-def calibrate(rig: FakeRig, s: cfg.Settings, on_state: dict | None = None):
+def calibrate(rig: FakeRig, s: cfg.Settings, on_state: dict | None = None, recorder=None):
     """Run one calibration; ``on_state``: {state: action(run)} called at that state's first
-    progress message. Returns (run, result, progress states seen)."""
+    progress message; ``recorder``: the run's ``recording.Recorder`` (none by default).
+    Returns (run, result, progress states seen)."""
     run = Run(s, persist.utc_stamp(), persist.iso_now())
     seen: list[str] = []
     logs: list[tuple[str, str]] = []
@@ -49,7 +50,7 @@ def calibrate(rig: FakeRig, s: cfg.Settings, on_state: dict | None = None):
                 on_state[state](r)
 
     proc = Procedure(rig, run, node='/fivebar_calibration', progress=progress,
-                     log=lambda level, text: logs.append((level, text)))
+                     log=lambda level, text: logs.append((level, text)), recorder=recorder)
     proc.run_all()
     result = run.result['_final']
     assert result['message'], 'a run never ends with an empty summary'

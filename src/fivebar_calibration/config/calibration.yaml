@@ -32,5 +32,6 @@
     verify_points: 9            # held-out points at grid cell centres
     output_dir: ''              # '' = $ROS_HOME/fivebar_calibration[/namespace]
     plots: true
+    record_bag: true            # the run as a rosbag2 (MCAP) in runs/<time>/bag
     driver_node: fivebar_driver          # relative to this node's namespace, or absolute
     interferometer_node: interferometer

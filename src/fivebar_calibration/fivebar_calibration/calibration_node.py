@@ -15,6 +15,8 @@ API that ``calibrate --once`` and the tests use.
   every ``PROGRESS_HEARTBEAT`` s during a run, so a client can tell a long step from a node that
   is gone.
 * ``~/result`` (std_msgs/String JSON, latched): the last run's record (``run_record``), SI units.
+* With ``record_bag`` (default true) each run is recorded in its folder as a rosbag2
+  (``bag_record.BagRecorder``, stamped with this node's clock).
 """
 
 from __future__ import annotations
@@ -35,10 +37,12 @@ from rclpy.task import Future
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from fivebar_calibration import persist
+from fivebar_calibration import persist, run_record
 from fivebar_calibration import settings as cfg
+from fivebar_calibration.bag_record import BagRecorder
 from fivebar_calibration.procedure import Procedure, Run
-from fivebar_calibration.rig_port import CANCELLED, FAILED, FINAL, IDLE
+from fivebar_calibration.recording import bag_topics
+from fivebar_calibration.rig_port import FINAL, IDLE
 from fivebar_calibration.ros_rig import RosRig, resolve
 from fivebar_interfaces_py import conversions, names, qos
 from fivebar_interfaces_py.parameters import StartupError, declare_parameters, parameter_value
@@ -47,8 +51,6 @@ from fivebar_interfaces_py.parameters import StartupError, declare_parameters, p
 PROGRESS_PERIOD = 0.05
 #: Longest interval (s) between ~/progress messages while a run goes on.
 PROGRESS_HEARTBEAT = 1.0
-
-_LEVELS = {FAILED: DiagnosticStatus.ERROR, CANCELLED: DiagnosticStatus.WARN}
 
 
 class CalibrationNode(Node):
@@ -158,10 +160,14 @@ class CalibrationNode(Node):
             self._prepared.add_done_callback(lambda _f: None)   # wakes the executor when done
             self._prepared_event = threading.Event()
             self._run = run
-        procedure = Procedure(self.rig, run, node=self.get_fully_qualified_name(),
-                              namespace=self.get_namespace(), progress=self._on_progress,
-                              log=self._log, on_prepared=self._on_prepared,
-                              on_identified=self._set_outputs)
+        node = self.get_fully_qualified_name()
+        recorder = BagRecorder(bag_topics(node, self.driver, self.interferometer),
+                               lambda: self.get_clock().now().nanoseconds) \
+            if run.settings.record_bag else None
+        procedure = Procedure(self.rig, run, node=node, namespace=self.get_namespace(),
+                              progress=self._on_progress, log=self._log,
+                              on_prepared=self._on_prepared, on_identified=self._set_outputs,
+                              recorder=recorder)
         self._thread = threading.Thread(target=self._work, args=(procedure,), daemon=True,
                                         name='fivebar-calibration')
         self._thread.start()
@@ -240,20 +246,9 @@ class CalibrationNode(Node):
 
     def _publish_progress(self, run: Run | None, state: str, message: str) -> None:
         self._sent = (time.monotonic(), message)
-        values: dict[str, Any] = {names.CAL_KEY_STATE: state,
-                                  names.CAL_KEY_RUNNING: 'false' if state in FINAL else 'true'}
-        if run is not None:
-            values.update({names.CAL_KEY_POINT: run.point, names.CAL_KEY_TOTAL: run.total,
-                           names.CAL_KEY_ETA: round(run.eta, 3) if math.isfinite(run.eta)
-                           else 'nan', 'started': run.started, 'run': run.stamp,
-                           'rejected_samples': sum(run.rejected.values()),
-                           'output': str(run.run_dir or '')})
-        else:
-            values.update({names.CAL_KEY_POINT: 0, names.CAL_KEY_TOTAL: 0,
-                           names.CAL_KEY_ETA: 0.0})
-        self._pub_progress.publish(conversions.diagnostic_status(
-            self.get_fully_qualified_name(), _LEVELS.get(state, DiagnosticStatus.OK),
-            message or state, values, 'fivebar'))
+        s = run_record.progress_status(self.get_fully_qualified_name(), run, state, message)
+        self._pub_progress.publish(conversions.diagnostic_status(s.name, s.level, s.message,
+                                                                 s.values, s.hardware_id))
 
     def _heartbeat(self) -> None:
         """~/progress again while a run is quiet (homing, identifying): the node is alive."""

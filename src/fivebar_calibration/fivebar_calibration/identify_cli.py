@@ -1,8 +1,20 @@
-"""``identify``: offline identification of a recorded sweep CSV (no ROS needed).
+"""``identify``: offline identification of a recorded sweep (no ROS needed).
 
-    identify --input sweep.csv [--method nlr|iterative|both] [--params home|home+lengths|extended]
-             [--mode displacement|absolute] [--nominal FILE] [--json] [--robust] [--unweighted]
-             [--solver gn|lm|trf] [--kfold K]
+    identify --input sweep.csv|BAG [--method nlr|iterative|both]
+             [--params home|home+lengths|extended] [--mode displacement|absolute]
+             [--nominal FILE] [--json] [--robust] [--unweighted] [--solver gn|lm|trf]
+             [--kfold K] [--namespace NS] [--settle S]
+             [--export ros2_control|cia402|kinematics [--output PATH]
+              [--counts-per-revolution N]]
+
+``--input`` is a sweep CSV or a rosbag2 (a folder with metadata.yaml, an .mcap file, or a run's
+folder holding ``bag/``): a run's own bag, re-averaged exactly as the node averaged it, or a bag
+recorded with ``ros2 bag record`` of joint_command, joint_states and measured_position, which
+needs ``--mode`` (``bag_read``: ``--namespace`` picks one rig, ``--settle`` the wait after each
+arrival). ``--export`` writes the identified calibration in one of the ``exports`` formats to
+``--output`` (atomically; the report is printed as usual) or, without it, to stdout instead of
+the report; the CiA 402 export needs the encoder's counts per revolution (the file's
+``counts_per_revolution`` line, a run's bag, or ``--counts-per-revolution``).
 
 Prints a table for people (mm, um, deg) or, with ``--json``, one JSON object (SI). Flags
 override the file's meta lines: ``--params`` defaults to the file's ``# param_set:`` line (the
@@ -30,7 +42,9 @@ import numpy as np
 
 from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import measurement as meas_eq
+from fivebar_interfaces_py import names
 
+from . import bag_read, exports, persist
 from .cli_args import split_args
 from .identification import facade, methods, param_sets, validation
 from .sweep_csv import Sweep, SweepFileError, read_sweep
@@ -49,8 +63,10 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description='Identify the five-bar home offsets (and link lengths) '
-                                       'from a recorded sweep CSV.')
-    p.add_argument('--input', '-i', required=True, metavar='CSV', help='sweep CSV file')
+                                       'from a recorded sweep CSV or rosbag2.')
+    p.add_argument('--input', '-i', required=True, metavar='CSV|BAG',
+                   help="sweep CSV file, or a rosbag2 folder / .mcap file (a run's bag, or one "
+                        'recorded with ros2 bag record: then --mode is required)')
     p.add_argument('--method', choices=methods.METHODS, default=methods.DEFAULT_METHOD,
                    help=f'{methods.help_text()} (default: {methods.DEFAULT_METHOD})')
     p.add_argument('--params', choices=param_sets.NAMES,
@@ -71,6 +87,19 @@ def _parser() -> argparse.ArgumentParser:
                    help='regression solver (default: gn, Gauss-Newton)')
     p.add_argument('--kfold', type=int, metavar='K',
                    help='also report K-fold cross-validated (held-out) errors')
+    p.add_argument('--namespace', metavar='NS',
+                   help="a user's bag: the rig's namespace (when the bag holds several)")
+    p.add_argument('--settle', type=float, metavar='S',
+                   help="a user's bag: seconds after each arrival before samples count "
+                        "(default: the node's settle_time)")
+    p.add_argument('--export', choices=exports.FORMATS,
+                   help='write the calibration as a ros2_control xacro, CiA 402 home offsets '
+                        '(0x607C) or a kinematics parameters YAML')
+    p.add_argument('--output', '-o', metavar='PATH',
+                   help='file for --export (default: stdout, instead of the report)')
+    p.add_argument('--counts-per-revolution', type=int, metavar='N',
+                   help="encoder counts per revolution for --export cia402 (default: the "
+                        "sweep's)")
     return p
 
 
@@ -228,8 +257,9 @@ def _resolve(args, sweep: Sweep, nominal: kin.FiveBarParams | None) -> tuple[str
     """(mode, param_set) from the flags, else the file; UsageError for what the file lacks."""
     mode = args.mode or sweep.mode
     if mode is None:
-        raise UsageError(f'{args.input}: the file has no measurement mode (# mode: line); give '
-                         '--mode displacement or --mode absolute')
+        what = 'the bag has no sweep_meta record' if sweep.meta.get('source') == 'bag' else \
+            'the file has no measurement mode (# mode: line)'
+        raise UsageError(f'{args.input}: {what}; give --mode displacement or --mode absolute')
     pset = args.params or sweep.meta.get('param_set') or param_sets.DEFAULT
     if pset not in param_sets.PARAM_SETS:
         raise UsageError(f'{args.input}: param_set {pset!r} in the file is not one of '
@@ -248,9 +278,14 @@ def _run(args):
     if args.kfold is not None and args.kfold < 2:
         raise UsageError('--kfold must be at least 2')
     nominal = load_nominal(args.nominal) if args.nominal else None
-    sweep = read_sweep(args.input)
-    if sweep.meta.get('torn_row'):
-        _warn(f'{args.input}: {sweep.meta["torn_row"]}')
+    if bag_read.is_bag(args.input):
+        sweep = bag_read.read_bag(args.input, mode=args.mode, nominal=nominal,
+                                  namespace=args.namespace, settle=args.settle)
+    else:
+        sweep = read_sweep(args.input)
+    for note in [sweep.meta.get('torn_row'), *sweep.meta.get('bag_notes', [])]:
+        if note:
+            _warn(f'{args.input}: {note}')
     mode, pset = _resolve(args, sweep, nominal)
     if args.kfold is not None and args.kfold > sweep.n_points:
         raise UsageError(f'--kfold {args.kfold} exceeds the {sweep.n_points} points')
@@ -258,7 +293,36 @@ def _run(args):
                   robust=args.robust, weighted=not args.unweighted, solver=args.solver)
     rep = facade.identify(sweep, **kwargs)
     kf = validation.kfold(sweep, k=args.kfold, **kwargs) if args.kfold and rep.success else None
-    return rep, kf
+    text = _export(args, rep, sweep, nominal or sweep.nominal, mode) if args.export else None
+    return rep, kf, text
+
+
+def _export(args, rep: facade.IdentificationReport, sweep: Sweep,
+            nominal: kin.FiveBarParams, mode: str) -> str | None:
+    """The text of ``--export`` for an identified sweep (None when refused); written to
+    ``--output`` here. The robot, sensor and date come from the sweep's meta (``rig``,
+    ``created``), so the calibration id is the node's for the same run."""
+    if not rep.success:
+        return None
+    meta = sweep.meta
+    rig = str(meta.get('rig', '')).split()
+    robot = rig[0] if rig and rig[0].startswith('/') else '/' + names.DRIVER_NODE
+    sensor = rig[1] if len(rig) > 1 and rig[1].startswith('/') else 'sensor unknown'
+    cpr = args.counts_per_revolution or meta.get('counts_per_revolution')
+    cal = exports.Calibration.of(rep.driver_parameters(), nominal, robot,
+                                 f'{sensor} ({mode} mode)', str(meta.get('created', '')),
+                                 int(cpr) if cpr else None, args.method, rep.param_set)
+    try:
+        text = exports.export_text(args.export, cal)
+    except ValueError as exc:
+        hint = ' (give --counts-per-revolution)' if args.export == 'cia402' else ''
+        raise UsageError(f'--export {args.export}: {exc}{hint}') from None
+    if args.output:
+        try:
+            persist.atomic_write(args.output, text)
+        except OSError as exc:
+            raise UsageError(f'--output {args.output}: {exc.strerror or exc}') from None
+    return text
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -266,7 +330,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args_list, _ = split_args(sys.argv[1:] if argv is None else argv)
     try:
         args = _parser().parse_args(args_list)
-        rep, kf = _run(args)
+        rep, kf, text = _run(args)
     except (UsageError, SweepFileError) as exc:
         print(f'{PROG}: error: {exc}', file=sys.stderr)
         return 2
@@ -279,15 +343,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     lines = advice(rep)
     for line in lines:
         _warn(line)
-    if args.json:
+    if text is not None and not args.output:
+        print(text, end='')   # stdout is the exported file
+    elif args.json:
         d = rep.to_dict()
         d['input'] = args.input
         d['advice'] = lines
         if kf is not None:
             d['validation'] = kf.to_dict()
+        if text is not None:
+            d['export'] = {'format': args.export, 'path': args.output}
         print(json.dumps(d, allow_nan=False))
     else:
         print(human(rep, args.input, kf))
+        if text is not None:
+            print(f'exported ({args.export}): {args.output}')
     return 0 if rep.success else 1
 
 

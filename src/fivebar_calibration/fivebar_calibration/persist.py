@@ -7,8 +7,12 @@ ROS_HOME defaulting to ``~/.ros``; a namespaced node adds its namespace, e.g.
 * ``calibration.yaml``: the last good calibration, in ``--params-file`` format for the driver
   (``<driver node>: ros__parameters: home_position, link_lengths[, link_lengths_extended]``);
 * ``history/calibration-<UTC time>.yaml``: a copy of every calibration.yaml ever written;
-* ``runs/<UTC time>/``: one folder per run: ``sweep.csv`` (rows written as taken),
-  ``report.md``, ``report.json``, the PNG plots; failed runs keep their partial CSV and report;
+* ``runs/<UTC time>/``: one folder per run: ``sweep.csv`` (rows written as taken), ``bag/``
+  (the run as a rosbag2, ``bag_record``), ``report.md``, ``report.json``, the PNG plots and,
+  when adopted, copies of calibration.yaml and the exports; failed runs keep their partial CSV,
+  bag and report;
+* the exports beside calibration.yaml (``exports``): ``fivebar.ros2_control.xacro``,
+  ``cia402_home_offset.yaml``, ``kinematics.yaml``;
 * ``latest``: a symlink to the last successful run's folder.
 
 Every file that replaces another goes through ``atomic_write``: a temporary file in the same
@@ -42,6 +46,7 @@ HISTORY_DIR = 'history'
 RUNS_DIR = 'runs'
 LATEST_LINK = 'latest'
 SWEEP_FILE = 'sweep.csv'
+BAG_DIR = 'bag'
 REPORT_MD = 'report.md'
 REPORT_JSON = 'report.json'
 FILE_MODE = 0o644
@@ -147,13 +152,16 @@ def params_file_key(driver_fqn: str) -> str:
 def calibration_yaml(driver_fqn: str, home_position: Sequence[float],
                      link_lengths: Sequence[float],
                      link_lengths_extended: Sequence[float] | None = (),
-                     comment: Mapping[str, Any] | None = None) -> str:
-    """The driver's parameters YAML (--params-file format), SI: rad and m."""
+                     comment: Mapping[str, Any] | None = None,
+                     extra: Mapping[str, Any] | None = None) -> str:
+    """The driver's parameters YAML (--params-file format), SI: rad and m; ``extra``: more
+    parameters after the geometry (a nested mapping gives dotted names: calibration.id)."""
     # link_lengths_extended always: [] tells a restarted driver to use link_lengths
     params: dict[str, Any] = {
         'home_position': [float(v) for v in home_position],
         'link_lengths': [float(v) for v in link_lengths],
         'link_lengths_extended': [float(v) for v in (link_lengths_extended or [])],
+        **(extra or {}),
     }
     head = '# fivebar calibration for the driver (--params-file format; rad, m)\n'
     head += CALIBRATION_FILE_COMPLETE + '\n'

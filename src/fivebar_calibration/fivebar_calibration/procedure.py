@@ -17,7 +17,11 @@ A run (``Procedure.run``):
 5. identifying, from the file as the offline tool would;
 6. adopting: all the values at once (``set_geometry``), read back, seen in the driver's status;
 7. verifying: the held-out points again with the adopted model;
-8. persisting: calibration.yaml, report, plots, ``latest``.
+8. persisting: calibration.yaml and its exports, report, plots, ``latest``.
+
+A ``recording.Recorder`` (``bag_record.BagRecorder`` from the node; records nothing by
+default) is handed what the run sends and sees as it happens: commands, arrivals, the raw
+samples of every reading used, the sensor's diagnostics, progress and the result.
 
 Every run ends in a final state (done, failed, cancelled) whatever happens inside it, with a
 ``report.json`` and ``report.md`` in its folder when it got one. Any failure or cancel after
@@ -39,7 +43,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from fivebar_calibration import persist, run_record, sampling, sweep_plan
+from fivebar_calibration import persist, recording, run_record, sampling, sweep_plan
 from fivebar_calibration import settings as cfg
 from fivebar_calibration.rig_port import (
     ADOPTING,
@@ -56,6 +60,7 @@ from fivebar_calibration.rig_port import (
     ZEROING,
     BeamBreakError,
     CancelledError,
+    DiagStatus,
     RefusedError,
     RigInfo,
     RigPort,
@@ -63,7 +68,7 @@ from fivebar_calibration.rig_port import (
     SampleSpec,
     Waits,
 )
-from fivebar_calibration.sweep_csv import SweepWriter, make_meta, read_sweep
+from fivebar_calibration.sweep_csv import SweepWriter
 from fivebar_interfaces_py import kinematics, names
 from fivebar_interfaces_py.kinematics import FiveBarParams
 
@@ -134,6 +139,27 @@ class Run:
         self.cancel.set()
         return not self.final
 
+    def cancel_text(self) -> str:
+        where = self.interrupted_in or self.state
+        return (f'cancelled by request during {where}, after {self.point} of {self.total} '
+                'points; nothing adopted')
+
+    def point_text(self, what: str) -> str:
+        return f'{what} (measurement {self.point + 1} of {self.total})'
+
+    def count_point(self) -> None:
+        self.point += 1
+        self.update_eta()
+
+    def update_eta(self) -> None:
+        """Wall time left: the recent points' mean, else the plan's budget per point."""
+        left = self.total - self.point
+        if self.point_times:
+            self.eta = left * float(np.mean(self.point_times[-20:]))
+        elif self.timing.get('budget_per_point'):
+            settle = self.settings.settle_time / max(self.described.time_scale, 1e-9)
+            self.eta = left * self.timing['budget_per_point'] + ETA_OVERHEAD + 2.0 * settle
+
 
 T = TypeVar('T')
 
@@ -154,12 +180,14 @@ class Procedure:
     def __init__(self, port: RigPort, run: Run, *, node: str, namespace: str = '/',
                  progress: Progress | None = None, log: Log | None = None,
                  on_prepared: Callable[[Run], None] | None = None,
-                 on_identified: Callable[[dict[str, list[float]]], None] | None = None) -> None:
+                 on_identified: Callable[[dict[str, list[float]]], None] | None = None,
+                 recorder: recording.Recorder | None = None) -> None:
         self.port, self.run, self.node, self.namespace = port, run, node, namespace
         self._progress_cb = progress or (lambda *_: None)
         self._log = log or (lambda *_: None)
         self._on_prepared = on_prepared or (lambda _run: None)
         self._on_identified = on_identified or (lambda _values: None)
+        self.rec = recording.SafeRecorder(recorder or recording.NullRecorder(), self._warn)
         s = run.settings
         self.waits = Waits(run.cancel, s.discovery_timeout, s.service_timeout, s.home_timeout,
                            s.point_timeout, s.sample_timeout)
@@ -174,7 +202,7 @@ class Procedure:
                 self._prepared_or_refused()
                 self._execute()
             except CancelledError:
-                self._abort(CANCELLED, self._cancel_text())
+                self._abort(CANCELLED, self.run.cancel_text())
             except RefusedError as exc:
                 self._abort(FAILED, f'refused: {exc}')
             except RunError as exc:
@@ -183,6 +211,7 @@ class Procedure:
             self._log('debug', traceback.format_exc())
             self._abort_anyway(f'internal error: {type(exc).__name__}: {exc}')
         finally:
+            self.rec.close()
             try:
                 self.port.close()
             except Exception as exc:  # the run's outcome stands; the port's trouble is logged
@@ -199,21 +228,12 @@ class Procedure:
             self._abort(FAILED, message)
         except Exception as exc:
             self._log('debug', traceback.format_exc())
-            run = self.run
-            run.state = FAILED
-            run.result['message'] = f'{message}; and while ending: {type(exc).__name__}: {exc}'
-            run.result['_final'] = {'success': False, 'state': FAILED, 'run': run.stamp,
-                                    'message': run.result['message'],
-                                    'adopted': run.adopted, 'rolled_back': run.rolled_back,
-                                    'cancel_requested': run.cancel.is_set(),
-                                    'interrupted_in': run.interrupted_in,
-                                    'run_dir': str(run.run_dir or ''), 'rows': run.rows_on_disk}
+            run_record.bare_final(self.run, f'{message}; and while ending: '
+                                            f'{type(exc).__name__}: {exc}')
 
-    def _cancel_text(self) -> str:
-        run = self.run
-        where = run.interrupted_in or run.state
-        return (f'cancelled by request during {where}, after {run.point} of {run.total} '
-                'points; nothing adopted')
+    def _warn(self, text: str) -> None:
+        self.run.warnings.append(text)
+        self._log('warn', text)
 
     def _prepared_or_refused(self) -> None:
         run = self.run
@@ -260,12 +280,15 @@ class Procedure:
             raise RefusedError(f'cannot write to the output folder {run.out_dir}: '
                                f'{exc.strerror or exc}') from None
         run.timing['budget_per_point'] = _budget_per_point(s, rig, plan)
-        self._eta()
+        run.update_eta()
         self.port.expect_geometry(rig.geometry())
 
     # -- the run's stages ----------------------------------------------------------------------
     def _execute(self) -> None:
         run, s = self.run, self.run.settings
+        bag = self.rec.open(run.folder)
+        if bag is not None:
+            run.result.setdefault('files', {})['bag'] = str(bag)
         self._home()
         self._zero()
         rows, csv_path = self._sweep()
@@ -303,10 +326,12 @@ class Procedure:
         self._progress(ZEROING, f'zeroing {run.described.sensor} at home')
         self.port.pause(self._settle_wall())
         run.result['zeroing'] = f'zero epoch {self.port.zero()}'
+        self.rec.diagnostics(self._sensor_status())
         if s.mode != 'displacement':
             return
         check = self.port.sample(self._spec(max(3, s.samples_per_point // 5)),
                                  time.monotonic() + s.point_timeout, 'home after zeroing')
+        self.rec.samples(check)
         off = float(np.hypot(*check.mean))
         if off > ZERO_CHECK:
             raise RunError(f'the interferometer reads {off * 1e3:.3f} mm at home right after '
@@ -316,20 +341,19 @@ class Procedure:
 
     def _sweep(self) -> tuple[list, Path]:
         """Measure every planned point; each row on disk as soon as it is measured."""
-        run, s, rig, plan = self.run, self.run.settings, self.run.described, self.run.planned
+        run, rig, plan = self.run, self.run.described, self.run.planned
         csv_path = run.folder / persist.SWEEP_FILE
-        meta = make_meta(s.mode, rig.nominal, (0.0, 0.0), rig.noise_sigma or None,
-                         created=run.started, rig=f'{rig.driver} {rig.sensor}',
-                         plan=plan.description, param_set=s.param_set)
-        run.result['files'] = {'sweep_csv': str(csv_path)}
+        meta = run_record.csv_meta(run)
+        run.result.setdefault('files', {})['sweep_csv'] = str(csv_path)
+        self.rec.sweep_meta(run_record.sweep_meta(run, meta))
         writer = SweepWriter(csv_path, meta)
         rows_out = persist.BackgroundAppender(self._appender(writer))
-        t0 = time.monotonic()
+        t0, recording0 = time.monotonic(), self.rec.seconds
         targets = plan.joint_targets(rig.home)
         rows = []
         try:
             for k in range(plan.size):
-                self._progress(SWEEPING, self._point_text(f'sweep point {k + 1} of {plan.size}'),
+                self._progress(SWEEPING, run.point_text(f'sweep point {k + 1} of {plan.size}'),
                                throttle=True)
                 q, reading = self._measure(f'point {k}', targets[k], None, targets[k],
                                            rig.model)
@@ -339,7 +363,7 @@ class Procedure:
                 except (OSError, ValueError) as exc:
                     raise RunError(f'cannot write the sweep file {csv_path}: {exc}') from None
                 rows.append((q, reading))
-                self._count_point()
+                self.run.count_point()
         finally:
             try:
                 rows_out.close()   # every row measured is on disk before anything goes on
@@ -348,6 +372,7 @@ class Procedure:
             finally:
                 writer.close()
         run.timing['sweep_s'] = time.monotonic() - t0
+        run.timing['sweep_recording_s'] = self.rec.seconds - recording0
         std = np.array([r[1].std for r in rows]).reshape(-1, 2)
         run.result['_rows_std'] = np.sqrt(np.mean(std ** 2, axis=0)).tolist() if rows else None
         return rows, csv_path
@@ -371,34 +396,22 @@ class Procedure:
                 raise RunError(f'held-out point {k} ({p[0]:.6f}, {p[1]:.6f}) m is '
                                f"{kinematics.STATUS_TEXT[int(res.status)]} for the driver's "
                                'model')
-            self._progress(state, self._point_text(f'held-out point {k + 1} of '
-                                                   f'{points.shape[0]}'), throttle=True)
+            self._progress(state, self.run.point_text(f'held-out point {k + 1} of '
+                                                      f'{points.shape[0]}'), throttle=True)
             out.append(self._measure(f'held-out point {k}', None, p, res.values, model))
-            self._count_point()
+            self.run.count_point()
         self.run.timing[f'{state}_s'] = time.monotonic() - t0
         return out
 
     def _identify(self, csv_path: Path):
         run, s = self.run, self.run.settings
         self._progress(IDENTIFYING, f'identifying ({s.method}, {s.param_set})')
-        t0 = time.monotonic()
-        try:
-            from fivebar_calibration.identification import identify
-            sweep = read_sweep(csv_path)
-            rep = identify(sweep, method=s.method, param_set=s.param_set, mode=s.mode,
-                           nominal=run.described.nominal, robust=s.robust, weighted=s.weighted)
-        except Exception as exc:  # the library's refusals are ValueErrors; all end the run
-            self._log('debug', traceback.format_exc())
-            raise RunError(f'identification failed: {exc}') from None
-        if not rep.success:
-            raise RunError(f'identification failed: {rep.message or "no reason given"}')
-        run.timing['identify_s'] = time.monotonic() - t0
+        rep, sweep = run_record.identify_sweep(run, csv_path, self._log)
         self._on_identified(rep.driver_parameters())
         run.result.update(run_record.identification(rep))
         warning = run_record.adequacy_warning(rep)
         if warning:
-            run.warnings.append(warning)
-            self._log('warn', warning)
+            self._warn(warning)
         if run.cancel.is_set():
             raise CancelledError()
         return rep, sweep
@@ -462,7 +475,9 @@ class Procedure:
         t0 = time.monotonic()
         deadline = t0 + s.point_timeout
         self.port.check_faults(label)
+        self.rec.command(joints, pose)
         q = self.port.move(joints, pose, expected_q, tol, deadline, label)
+        self.rec.arrival(q)
         t_arrived = time.monotonic()
         reading = self.port.sample(self._spec(s.samples_per_point), deadline, label)
         for attempt in range(FOLLOW_RETRIES + 1):
@@ -479,6 +494,7 @@ class Procedure:
         self.port.check_faults(label)
         if not self.port.resting(q, tol):
             raise RunError(f'the robot moved while measuring {label}')
+        self.rec.samples(reading)   # the reading the run uses, with its raw samples
         for key in run.rejected:
             run.rejected[key] += getattr(reading, key)
         t_end = time.monotonic()
@@ -505,24 +521,7 @@ class Procedure:
     def _progress(self, state: str, message: str, throttle: bool = False) -> None:
         self.run.state = state
         self._progress_cb(self.run, state, message, throttle)
-
-    def _point_text(self, what: str) -> str:
-        run = self.run
-        return f'{what} (measurement {run.point + 1} of {run.total})'
-
-    def _count_point(self) -> None:
-        self.run.point += 1
-        self._eta()
-
-    def _eta(self) -> None:
-        run = self.run
-        left = run.total - run.point
-        if run.point_times:
-            run.eta = left * float(np.mean(run.point_times[-20:]))
-        elif run.timing.get('budget_per_point'):
-            settle = run.settings.settle_time / max(run.described.time_scale, 1e-9)
-            extra = ETA_OVERHEAD + 2.0 * settle
-            run.eta = left * run.timing['budget_per_point'] + extra
+        self.rec.progress(run_record.progress_status(self.node, self.run, state, message))
 
     # -- ending a run --------------------------------------------------------------------------
     def _abort(self, state: str, message: str) -> None:
@@ -540,6 +539,12 @@ class Procedure:
             return self.port.rejected_messages()
         except Exception:  # the counts are a bonus in a failure report
             return {}
+
+    def _sensor_status(self) -> DiagStatus | None:
+        try:
+            return self.port.sensor_status()
+        except Exception:  # the recording's bonus: never a reason to fail
+            return None
 
     def _roll_back(self) -> str:
         """Give the driver back its previous values; text to append to the reason."""
@@ -589,6 +594,9 @@ class Procedure:
         self._log('info' if success else 'warn' if state == CANCELLED else 'error',
                   run.result['message'])
         self._progress(state, run.result['message'])
+        self.rec.diagnostics(self._sensor_status())
+        self.rec.result(result)
+        self.rec.close()
 
 
 def _budget_per_point(s: cfg.Settings, rig: RigInfo, plan: sweep_plan.SweepPlan) -> float | None:

@@ -7,8 +7,9 @@ the run's thread; a wait raises ``CancelledError`` as soon as the run's cancel e
 ``RunError`` (one line) when the rig does not do what was asked in time.
 
 What crosses the seam is plain data: numpy arrays in SI units (rad, m), ``RigInfo`` (what the
-rig reports about itself before anything moves) and ``sampling.Reading`` (an averaged sensor
-reading). The procedure never learns how a rig is reached.
+rig reports about itself before anything moves), ``sampling.Reading`` (an averaged sensor
+reading with the raw samples and stamps it was made of) and ``DiagStatus`` (a
+sensor's diagnostics as last seen). The procedure never learns how a rig is reached.
 """
 
 from __future__ import annotations
@@ -78,6 +79,18 @@ class RigInfo:
         return {names.P_HOME_POSITION: [float(v) for v in self.home],
                 names.P_LINK_LENGTHS: [float(v) for v in self.lengths],
                 names.P_LINK_LENGTHS_EXTENDED: [float(v) for v in self.extended]}
+
+
+@dataclass(frozen=True)
+class DiagStatus:
+    """A diagnostic_msgs/DiagnosticStatus as plain data: level 0 OK, 1 WARN, 2 ERROR, 3 STALE;
+    ``values`` its key-value pairs (the sensor's keys: docs/CONTRACT.md)."""
+
+    name: str
+    level: int
+    message: str
+    values: dict[str, str]
+    hardware_id: str = ''
 
 
 @dataclass(frozen=True)
@@ -179,3 +192,6 @@ class RigPort(Protocol):
 
     def rejected_messages(self) -> dict[str, int]:
         """Messages dropped so far because they could not be measurements (per source)."""
+
+    def sensor_status(self) -> DiagStatus | None:
+        """The sensor's diagnostics as last seen, None before any (for the run's record)."""

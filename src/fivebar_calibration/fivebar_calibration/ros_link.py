@@ -54,7 +54,7 @@ def _plain(value: Any) -> Any:
         if isinstance(value, (list, tuple)) or hasattr(value, 'tolist') else value
 
 
-def _level(msg: DiagnosticStatus) -> int:
+def status_level(msg: DiagnosticStatus) -> int:
     return msg.level[0] if isinstance(msg.level, (bytes, bytearray)) else int(msg.level)
 
 
@@ -67,6 +67,7 @@ class _Data:
         self.js_v: np.ndarray | None = None
         self.js_seq = 0
         self.js_time = -math.inf
+        self.js_stamp = -math.inf   # header stamp (s) of the newest joint state
         self.joint_waiters = 0
         self.bad = {'joint_states': 0, 'measured_position': 0}
         self.window: sampling.SampleWindow | None = None
@@ -74,6 +75,7 @@ class _Data:
         self.meas_time = -math.inf
         self.diag: tuple[int, dict, float, int] | None = None   # level, values, time, seq
         self.diag_seq = 0
+        self.diag_msg: DiagnosticStatus | None = None   # the status itself (the run's record)
         self.status: tuple[int, str, dict] | None = None
         self.status_geometry: dict[str, list[float]] | None = None
 
@@ -91,6 +93,7 @@ class RosLink:
         self._bad0: dict[str, int] = {}
         self._commanders_checked = -math.inf
         self._rate = 0.0   # the driver's joint_states rate (Hz), from describe
+        self._arrived_at: float | None = None   # stamp (s) of the last move's arrival
         self._pub_cmd: Publisher | None = None   # the run's command channels (RosRig.open)
         self._pub_pose: Publisher | None = None
         dns, ins = parent(driver), parent(interferometer)
@@ -135,12 +138,14 @@ class RosLink:
             d.js_q, d.js_v = q, v
             d.js_seq += 1
             d.js_time = time.monotonic()
+            d.js_stamp = conversions.stamp_to_sec(msg.header.stamp)
             if d.joint_waiters:
                 d.cond.notify_all()
 
     def _on_sample(self, msg: PointStamped) -> None:
         d = self.d
         stamp = conversions.stamp_to_sec(msg.header.stamp)
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         try:
             xy = conversions.point_xy(msg)
         except ValueError:
@@ -150,7 +155,7 @@ class RosLink:
             if xy is None:
                 d.bad['measured_position'] += 1
             if d.window is not None:
-                if d.window.offer(stamp, xy):
+                if d.window.offer(stamp, xy, stamp_ns):
                     d.window_time = d.meas_time
                 d.cond.notify_all()
 
@@ -159,14 +164,16 @@ class RosLink:
             if status.name == self.interferometer:
                 with self.d.cond:
                     self.d.diag_seq += 1
-                    self.d.diag = (_level(status), conversions.diagnostic_values(status),
-                                   time.monotonic(), self.d.diag_seq)
+                    self.d.diag = (status_level(status),
+                                   conversions.diagnostic_values(status), time.monotonic(),
+                                   self.d.diag_seq)
+                    self.d.diag_msg = status
                     self.d.cond.notify_all()
 
     def _on_status(self, msg: DiagnosticStatus) -> None:
         values = conversions.diagnostic_values(msg)
         with self.d.cond:
-            self.d.status = (_level(msg), msg.message, values)
+            self.d.status = (status_level(msg), msg.message, values)
             self.d.status_geometry = rules.status_geometry(values)
             self.d.cond.notify_all()
 

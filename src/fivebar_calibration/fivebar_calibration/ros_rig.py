@@ -22,6 +22,7 @@ from std_srvs.srv import Trigger
 from fivebar_calibration import rig_rules as rules
 from fivebar_calibration import sampling
 from fivebar_calibration.rig_port import (
+    DiagStatus,
     RefusedError,
     RigInfo,
     RunError,
@@ -33,6 +34,7 @@ from fivebar_calibration.ros_link import (
     GRAPH_CHECK_PERIOD,
     REST_VELOCITY,
     RosLink,
+    status_level,
 )
 from fivebar_interfaces_py import conversions, names, qos
 from fivebar_interfaces_py.naming import resolve
@@ -187,7 +189,10 @@ class RosRig(RosLink):
                         f'{age:.1f} s (is the driver running?)')
             return f'arrival at {label}: joint_states at {d.js_q} rad, target {expected} rad'
 
-        return self.wait(arrived, max(deadline - time.monotonic(), 0.0), late)
+        q = self.wait(arrived, max(deadline - time.monotonic(), 0.0), late)
+        # the settling of the next reading counts from the instant the robot was at rest there
+        self._arrived_at = d.js_stamp
+        return q
 
     def wait_at_rest(self, target: np.ndarray | None, tol: float, timeout: float,
                      label: str) -> np.ndarray:
@@ -202,7 +207,12 @@ class RosRig(RosLink):
 
     def sample(self, spec: SampleSpec, deadline: float, label: str) -> sampling.Reading:
         d = self.d
-        start = self.node.get_clock().now().nanoseconds * 1e-9 + spec.delay
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        # after a move: from the stamp of the joint state that showed the robot at rest (the
+        # samples carry the instant they measured); else (a repeat, home) from now
+        since = self._arrived_at if self._arrived_at is not None else now
+        self._arrived_at = None
+        start = min(since, now) + spec.delay
         window = sampling.SampleWindow(start, spec.count, mad_k=spec.mad_k,
                                        max_abs=spec.max_reading)
         with d.cond:
@@ -319,3 +329,11 @@ class RosRig(RosLink):
     def rejected_messages(self) -> dict[str, int]:
         with self.d.cond:
             return {k: v - self._bad0.get(k, 0) for k, v in self.d.bad.items()}
+
+    def sensor_status(self) -> DiagStatus | None:
+        with self.d.cond:
+            msg = self.d.diag_msg
+        if msg is None:
+            return None
+        return DiagStatus(msg.name, status_level(msg), msg.message,
+                            conversions.diagnostic_values(msg), msg.hardware_id)

@@ -10,15 +10,19 @@ from __future__ import annotations
 
 import gc
 import math
+import time
+import traceback
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fivebar_calibration import persist, sampling
+from fivebar_calibration import exports, persist, recording, sampling
 from fivebar_calibration import report as report_mod
 from fivebar_calibration import settings as cfg
+from fivebar_calibration.rig_port import CANCELLED, FAILED, FINAL, DiagStatus, RigInfo, RunError
+from fivebar_calibration.sweep_csv import make_meta, read_sweep
 from fivebar_calibration.sweep_plan import SweepPlan
 from fivebar_interfaces_py import kinematics, names
 from fivebar_interfaces_py.kinematics import FiveBarParams
@@ -54,7 +58,50 @@ def plan_identifiability(plan: SweepPlan, nominal: FiveBarParams,
     return f'the plan ({plan.description}) cannot identify {s.param_set}: {info.message}{hint}'
 
 
+# -- the sweep's record --------------------------------------------------------------------------
+def counts_per_revolution(rig: RigInfo) -> int | None:
+    """The driver's encoder counts per revolution (RigInfo.step = 2 pi / counts)."""
+    return int(round(2.0 * math.pi / rig.step)) if rig.step > 0 else None
+
+
+def csv_meta(run: Run) -> dict[str, Any]:
+    """The sweep CSV's meta of this run (with ``counts_per_revolution``: the CiA 402 export
+    needs it)."""
+    rig, s = run.described, run.settings
+    cpr = counts_per_revolution(rig)
+    return make_meta(s.mode, rig.nominal, (0.0, 0.0), rig.noise_sigma or None,
+                     created=run.started, rig=f'{rig.driver} {rig.sensor}',
+                     plan=run.planned.description, param_set=s.param_set,
+                     **({} if cpr is None else {'counts_per_revolution': cpr}))
+
+
+def sweep_meta(run: Run, csv_meta: Mapping[str, Any]) -> dict[str, Any]:
+    """The recording's sweep meta record (``recording.sweep_meta``) of this run."""
+    s = run.settings
+    return recording.sweep_meta(csv_meta, run.described.home, s.samples_per_point,
+                                s.outlier_mad_k, s.max_reading, run.planned.points)
+
+
 # -- identification ------------------------------------------------------------------------------
+def identify_sweep(run: Run, csv_path: Path, log: Log):
+    """(report, sweep) of the run's sweep file, identified as ``identify`` would; RunError
+    (one line) when the library refuses or fails."""
+    s = run.settings
+    t0 = time.monotonic()
+    try:
+        from fivebar_calibration.identification import identify
+        sweep = read_sweep(csv_path)
+        rep = identify(sweep, method=s.method, param_set=s.param_set, mode=s.mode,
+                       nominal=run.described.nominal, robust=s.robust, weighted=s.weighted)
+    except Exception as exc:  # the library's refusals are ValueErrors; all end the run
+        log('debug', traceback.format_exc())
+        raise RunError(f'identification failed: {exc}') from None
+    if not rep.success:
+        raise RunError(f'identification failed: {rep.message or "no reason given"}')
+    run.timing['identify_s'] = time.monotonic() - t0
+    return rep, sweep
+
+
 def identification(rep) -> dict[str, Any]:
     """The identification's part of the result (SI)."""
     rotation = rep.frame_rotation
@@ -158,6 +205,44 @@ def note_rejections(run: Run, log: Log) -> None:
         log('warn', text)
 
 
+# -- progress ------------------------------------------------------------------------------------
+#: ~/progress level of the states that are not OK (DiagnosticStatus WARN 1, ERROR 2).
+PROGRESS_LEVELS = {FAILED: 2, CANCELLED: 1}
+
+
+def progress_values(run: Run | None, state: str) -> dict[str, str]:
+    """The ~/progress key-values (``names.CAL_KEY_*`` and the run's), as text."""
+    values: dict[str, Any] = {names.CAL_KEY_STATE: state,
+                              names.CAL_KEY_RUNNING: 'false' if state in FINAL else 'true'}
+    if run is not None:
+        values.update({names.CAL_KEY_POINT: run.point, names.CAL_KEY_TOTAL: run.total,
+                       names.CAL_KEY_ETA: round(run.eta, 3) if math.isfinite(run.eta)
+                       else 'nan', 'started': run.started, 'run': run.stamp,
+                       'rejected_samples': sum(run.rejected.values()),
+                       'output': str(run.run_dir or '')})
+    else:
+        values.update({names.CAL_KEY_POINT: 0, names.CAL_KEY_TOTAL: 0, names.CAL_KEY_ETA: 0.0})
+    return {k: str(v) for k, v in values.items()}
+
+
+def progress_status(node: str, run: Run | None, state: str, message: str) -> DiagStatus:
+    """~/progress as plain data (the node publishes it, the recording keeps it)."""
+    return DiagStatus(node, PROGRESS_LEVELS.get(state, 0), message or state,
+                      progress_values(run, state), 'fivebar')
+
+
+def bare_final(run: Run, message: str) -> None:
+    """A failed final state and the least of a result, when even ending the run failed."""
+    run.state = FAILED
+    run.result['message'] = message
+    run.result['_final'] = {'success': False, 'state': FAILED, 'run': run.stamp,
+                            'message': message, 'adopted': run.adopted,
+                            'rolled_back': run.rolled_back,
+                            'cancel_requested': run.cancel.is_set(),
+                            'interrupted_in': run.interrupted_in,
+                            'run_dir': str(run.run_dir or ''), 'rows': run.rows_on_disk}
+
+
 # -- files ---------------------------------------------------------------------------------------
 def persist_calibration(run: Run, values: Mapping[str, list[float]]) -> None:
     """calibration.yaml (atomically, with a history copy and one in the run's folder)."""
@@ -165,21 +250,50 @@ def persist_calibration(run: Run, values: Mapping[str, list[float]]) -> None:
     text = persist.calibration_yaml(
         run.described.driver, values[names.P_HOME_POSITION], values[names.P_LINK_LENGTHS],
         values[names.P_LINK_LENGTHS_EXTENDED],
-        comment={'date': prov['date'], 'git_commit': prov['git_commit'],
-                 'config_hash': prov['config_hash'], 'method': s.method,
-                 'param_set': s.param_set, 'points': run.planned.size, 'run': str(run.folder)})
+        comment={'date': prov['date'], 'calibration_id': run.result.get('calibration_id'),
+                 'git_commit': prov['git_commit'], 'config_hash': prov['config_hash'],
+                 'method': s.method, 'param_set': s.param_set, 'points': run.planned.size,
+                 'run': str(run.folder)})
     main, copy = persist.write_calibration(run.base, text, run.stamp)
     persist.atomic_write(run.folder / persist.CALIBRATION_FILE, text)
     run.result['files'].update(calibration_yaml=str(main), history_copy=str(copy))
 
 
+def calibration_of(run: Run, values: Mapping[str, list[float]]) -> exports.Calibration:
+    """What the exports of this run's calibration are made of."""
+    rig, s = run.described, run.settings
+    return exports.Calibration.of(values, rig.nominal, rig.driver,
+                                  f'{rig.sensor} ({s.mode} mode)', run.started,
+                                  counts_per_revolution(rig), s.method, s.param_set)
+
+
+def persist_exports(run: Run, cal: exports.Calibration, log: Log) -> None:
+    """The exports beside calibration.yaml, in the output folder and the run's (atomically);
+    one that cannot be made (CiA 402 without counts per revolution) is a warning."""
+    files = run.result['files']
+    for fmt, name in exports.FILES.items():
+        try:
+            text = exports.export_text(fmt, cal)
+        except ValueError as exc:
+            warning = f'{fmt} export not written: {exc}'
+            run.warnings.append(warning)
+            log('warn', warning)
+            continue
+        files[f'export_{fmt}'] = str(persist.atomic_write(run.base / name, text))
+        persist.atomic_write(run.folder / name, text)
+
+
 def persist_outputs(run: Run, values: Mapping[str, list[float]], sweep, rep,
                     log: Log) -> dict[str, str]:
-    """calibration.yaml (when adopted) and the plots; the plots written (title -> file)."""
+    """calibration.yaml and its exports (when adopted) and the plots; the plots written
+    (title -> file)."""
     files = run.result.setdefault('files', {})
     run.result['provenance'] = provenance(run)
     if run.adopted:
+        cal = calibration_of(run, values)
+        run.result['calibration_id'] = cal.id
         persist_calibration(run, values)
+        persist_exports(run, cal, log)
     plots: dict[str, str] = {}
     if run.settings.plots:
         try:

@@ -7,11 +7,14 @@ deviation reported is the sample standard deviation (ddof = 1) of the samples ke
 identification gives the row.
 
 ``SampleWindow`` collects the samples of one point as they arrive and tells when it has enough;
-the node feeds it from its subscription and waits on it with a timeout.
+the node feeds it from its subscription and waits on it with a timeout. Its reading keeps the raw
+samples it averaged and their stamps (``Reading.samples``, ``Reading.stamps``): a run's bag
+records them, and ``average`` of the same samples with the same settings gives the same reading.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -25,9 +28,19 @@ class SamplingError(ValueError):
     """Not enough valid samples for a reading; the message is the one-line reason."""
 
 
+def _no_samples() -> np.ndarray:
+    return np.zeros((0, 2))
+
+
 @dataclass(frozen=True)
 class Reading:
-    """An averaged reading (m) with the statistics of its samples."""
+    """An averaged reading (m) with the statistics of its samples.
+
+    ``samples`` (M, 2) m are the raw samples the average was taken of, in arrival order, with
+    those it rejected (NaN for a message that could not be read), and ``stamps`` (M,) their own
+    stamps (int64 ns, exact); both empty when the reading was made from bare samples
+    (``average``).
+    """
 
     mean: np.ndarray
     std: np.ndarray
@@ -35,6 +48,8 @@ class Reading:
     nonfinite: int = 0
     implausible: int = 0
     outliers: int = 0
+    samples: np.ndarray = field(default_factory=_no_samples, repr=False)
+    stamps: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False)
 
     @property
     def rejected(self) -> int:
@@ -72,7 +87,8 @@ def average(samples: np.ndarray, min_samples: int = 1, mad_k: float = 5.0,
             f'({counts["nonfinite"]} not finite, {counts["implausible"]} implausible, '
             f'{counts["outliers"]} outliers)')
     std = good.std(axis=0, ddof=1) if good.shape[0] > 1 else np.zeros(2)
-    return Reading(good.mean(axis=0), std, int(good.shape[0]), **counts)
+    return Reading(good.mean(axis=0), std, int(good.shape[0]), counts['nonfinite'],
+                   counts['implausible'], counts['outliers'])
 
 
 @dataclass
@@ -92,6 +108,7 @@ class SampleWindow:
     max_abs: float = math.inf
     min_scale: float = 1e-9
     raw: list = field(default_factory=list)
+    stamps: list = field(default_factory=list)
     early: int = 0
 
     def __post_init__(self) -> None:
@@ -100,12 +117,16 @@ class SampleWindow:
         if self.max_samples <= 0:
             self.max_samples = 3 * self.count + 10
 
-    def offer(self, stamp: float, xy) -> bool:
-        """Take a sample; False when it is stamped before ``start`` (and ignored)."""
+    def offer(self, stamp: float, xy, stamp_ns: int | None = None) -> bool:
+        """Take a sample; False when it is stamped before ``start`` (and ignored).
+
+        ``stamp_ns``: the exact stamp (ns) when the caller has it (a message's header), else
+        ``stamp`` rounded to ns."""
         if stamp < self.start:
             self.early += 1
             return False
         self.raw.append((math.nan, math.nan) if xy is None else (float(xy[0]), float(xy[1])))
+        self.stamps.append(round(stamp * 1e9) if stamp_ns is None else int(stamp_ns))
         return True
 
     @property
@@ -119,14 +140,22 @@ class SampleWindow:
         if self.exhausted:
             return True
         try:
-            return self.reading().n >= self.count
+            return self._average(self._raw()).n >= self.count
         except SamplingError:
             return False
 
+    def _raw(self) -> np.ndarray:
+        return np.array(self.raw, dtype=float).reshape(-1, 2)
+
+    def _average(self, raw: np.ndarray) -> Reading:
+        return average(raw, self.count, self.mad_k, self.max_abs, self.min_scale)
+
     def reading(self) -> Reading:
-        """The robust average so far; SamplingError with the reason when it is not enough."""
-        return average(np.array(self.raw, dtype=float).reshape(-1, 2), self.count, self.mad_k,
-                       self.max_abs, self.min_scale)
+        """The robust average so far, with the raw samples and their stamps; SamplingError with
+        the reason when it is not enough."""
+        raw = self._raw()
+        return dataclasses.replace(self._average(raw), samples=raw,
+                                   stamps=np.array(self.stamps, dtype=np.int64))
 
 
 def noise_floor(std: np.ndarray, n: np.ndarray) -> float:

@@ -91,6 +91,9 @@ _SPECS = (
     _spec(names.P_CAL_OUTPUT_DIR, '', 'path', 'output folder; "" = $ROS_HOME/fivebar_calibration'
                                  '[/namespace] (ROS_HOME defaults to ~/.ros)'),
     _spec(names.P_CAL_PLOTS, True, '', 'write the PNG plots after a successful run'),
+    _spec(names.P_CAL_RECORD_BAG, True, '', 'record each run as a rosbag2 (MCAP) in its folder, '
+                                 'next to sweep.csv: commands, arrivals, every raw sample used, '
+                                 'diagnostics, progress, result'),
     _spec(names.P_CAL_DRIVER_NODE, names.DRIVER_NODE, 'node name', 'the driver, relative to this '
                                   "node's namespace or absolute", read_only=True),
     _spec(names.P_CAL_INTERFEROMETER_NODE, names.INTERFEROMETER_NODE, 'node name',
@@ -189,6 +192,7 @@ class Settings:
     verify_list: tuple = ()
     output_dir: str = ''
     plots: bool = True
+    record_bag: bool = True
     driver_node: str = names.DRIVER_NODE
     interferometer_node: str = names.INTERFEROMETER_NODE
 

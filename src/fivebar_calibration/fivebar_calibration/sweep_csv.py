@@ -17,7 +17,8 @@ default``); a missing mode stays None (``identify`` then needs ``--mode``).
 
 * ``SweepWriter(path, meta)``: writes the meta and header at once, then ``append(index,
   target_xy, dq, meas_xy, std_xy, n_samples)`` writes one row, flushes and fsyncs it, so a crash
-  loses at most the row being written.
+  loses at most the row being written. ``head_text(meta)`` and ``row_text(...)`` are the same
+  text without a file (``bag_read`` builds a sweep from a bag through them and ``parse_sweep``).
 * ``read_sweep(path)`` / ``parse_sweep(text)``: a ``Sweep``, or ``SweepFileError`` (a ValueError)
   with a one-line message for any bad file: unreadable, bad meta, missing columns, malformed or
   non-finite values, too few points, duplicated or unreachable points, and columns in the wrong
@@ -202,15 +203,42 @@ def _meta_lines(meta: dict) -> list[str]:
     return ['# ' + line for line in lines]
 
 
+def head_text(meta: dict) -> str:
+    """The meta lines and the header line of a sweep file, each ending with a newline."""
+    return '\n'.join(_meta_lines(meta) + [','.join(COLUMNS)]) + '\n'
+
+
+Pair = Sequence[float] | np.ndarray
+
+
+def row_text(index: int, target_xy: Pair, dq: Pair, meas_xy: Pair, std_xy: Pair,
+             n_samples: int) -> str:
+    """One row of a sweep file with its newline (SI; floats as repr, so they read back
+    exactly); ValueError for wrong sizes or non-finite values."""
+    vals = []
+    for name, v in (('target_xy', target_xy), ('dq', dq), ('meas_xy', meas_xy),
+                    ('std_xy', std_xy)):
+        a = np.asarray(v, dtype=float).ravel()
+        if a.size != 2 or not np.all(np.isfinite(a)):
+            raise ValueError(f'{name} must be two finite numbers')
+        vals.append(a)
+    if np.any(vals[3] < 0):
+        raise ValueError('std_xy must not be negative')
+    if int(n_samples) != n_samples or n_samples < 1:
+        raise ValueError('n_samples must be a positive integer')
+    row = [str(int(index))] + [repr(float(v)) for a in vals for v in a] + [str(int(n_samples))]
+    return ','.join(row) + '\n'
+
+
 class SweepWriter:
     """Write a sweep file row by row; every row is flushed and fsynced as it is appended."""
 
     def __init__(self, path: str | os.PathLike, meta: dict) -> None:
         self.path = Path(path)
-        head = _meta_lines(meta)
+        head = head_text(meta)
         self.n_rows = 0
         self._file = open(self.path, 'w', encoding='utf-8', newline='\n')
-        self._write('\n'.join(head + [','.join(COLUMNS)]) + '\n')
+        self._write(head)
 
     def _write(self, text: str) -> None:
         self._file.write(text)
@@ -222,19 +250,7 @@ class SweepWriter:
         """Write one measured point (SI); ValueError for wrong sizes or non-finite values."""
         if self._file.closed:
             raise ValueError('the sweep file is closed')
-        vals = []
-        for name, v in (('target_xy', target_xy), ('dq', dq), ('meas_xy', meas_xy),
-                        ('std_xy', std_xy)):
-            a = np.asarray(v, dtype=float).ravel()
-            if a.size != 2 or not np.all(np.isfinite(a)):
-                raise ValueError(f'{name} must be two finite numbers')
-            vals.append(a)
-        if np.any(vals[3] < 0):
-            raise ValueError('std_xy must not be negative')
-        if int(n_samples) != n_samples or n_samples < 1:
-            raise ValueError('n_samples must be a positive integer')
-        row = [str(int(index))] + [repr(float(v)) for a in vals for v in a] + [str(int(n_samples))]
-        self._write(','.join(row) + '\n')
+        self._write(row_text(index, target_xy, dq, meas_xy, std_xy, n_samples))
         self.n_rows += 1
 
     def close(self) -> None:

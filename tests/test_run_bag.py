@@ -1,0 +1,272 @@
+"""Runs recorded as rosbag2 (issue 12): the bag a run leaves, identify from it, a bag cut short,
+and a bag a user recorded of their own rig with ``ros2 bag record``. Runs come from the
+in-process fake rig (tests/test_procedure.calibrate)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fake_rig import PAPER_EXPERIMENT, FakeRig
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from test_procedure import calibrate, settings
+
+from fivebar_calibration import bag_read, persist, sampling
+from fivebar_calibration.bag_record import BagRecorder
+from fivebar_calibration.recording import BagTopics
+from fivebar_calibration.sweep_csv import read_sweep
+from fivebar_interfaces_py import kinematics as kin
+from fivebar_interfaces_py import measurement
+
+TOPICS = BagTopics()
+
+
+def identify(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'fivebar_calibration.identify_cli', *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory):
+    """One recorded run: (run, result)."""
+    tmp = tmp_path_factory.mktemp('bagrun')
+    run, result, _ = calibrate(FakeRig(), settings(tmp), recorder=BagRecorder())
+    assert result['state'] == 'done', result['message']
+    return run, result
+
+
+def _by_topic(bag: Path) -> dict[str, list]:
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, list] = {}
+    with Reader(bag) as reader:
+        for conn, t, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((t, store.deserialize_cdr(raw, conn.msgtype)))
+    return out
+
+
+def test_the_bag_opens_with_the_library_and_holds_every_rows_samples(recorded):
+    run, result = recorded
+    bag = Path(result['files']['bag'])
+    assert bag == run.run_dir / persist.BAG_DIR and (bag / 'metadata.yaml').is_file()
+    msgs = _by_topic(bag)
+    for topic in (TOPICS.joint_command, TOPICS.target_pose, TOPICS.joint_states,
+                  TOPICS.measured_position, TOPICS.diagnostics, TOPICS.progress, TOPICS.result,
+                  TOPICS.sweep_meta):
+        assert msgs.get(topic), topic
+    times = [t for m in msgs.values() for t, _ in m]
+    assert len(set(times)) == len(times)            # strictly increasing log times
+    meta = json.loads(msgs[TOPICS.sweep_meta][0][1].data)
+    assert meta['samples_per_point'] == 10 and meta['mode'] == 'displacement'
+    assert meta['home_position'] == list(kin.NOMINAL.home)
+    assert json.loads(msgs[TOPICS.result][-1][1].data)['state'] == 'done'
+    assert len(msgs[TOPICS.diagnostics]) >= 2      # at zeroing and at the end
+
+    # each sweep row: its samples follow its arrival, and average to the CSV's reading
+    sweep = read_sweep(result['files']['sweep_csv'])
+    order = sorted(((t, topic, m) for topic, ms in msgs.items() for t, m in ms),
+                   key=lambda e: e[0])
+    rows, current = [], None
+    for _, topic, m in order:
+        if topic in (TOPICS.joint_command, TOPICS.target_pose):
+            current = [] if topic == TOPICS.joint_command else None
+            if current is not None:
+                rows.append(current)
+        elif topic == TOPICS.measured_position and current is not None:
+            current.append((m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec,
+                            m.point.x, m.point.y))
+    assert len(rows) == sweep.n_points
+    for k, samples in enumerate(rows):
+        a = np.array(samples)
+        assert np.all(np.diff(a[:, 0]) > 0)           # the samples' own stamps
+        r = sampling.average(a[:, 1:], 10, 5.0, 1.0)
+        assert r.n == sweep.n_samples[k]
+        assert np.array_equal(r.mean, sweep.meas[k]) and np.array_equal(r.std, sweep.std[k])
+
+
+def test_identify_from_the_bag_gives_the_csvs_estimate(recorded):
+    _, result = recorded
+    files = result['files']
+    out = {}
+    for what in (files['bag'], files['sweep_csv'], str(Path(files['bag']).parent)):
+        res = identify('--input', what, '--json')
+        assert res.returncode == 0, res.stderr
+        out[what] = json.loads(res.stdout)
+    csv = out[files['sweep_csv']]
+    for what in (files['bag'], str(Path(files['bag']).parent)):
+        assert np.allclose(out[what]['home_position'], csv['home_position'], rtol=0, atol=1e-9)
+        assert np.allclose(out[what]['link_lengths'], csv['link_lengths'], rtol=0, atol=1e-12)
+    assert np.allclose(csv['home_position'], result['identified']['home_position'],
+                       rtol=0, atol=1e-9)
+
+
+def test_identify_exports_from_the_bag_what_the_node_wrote(recorded, tmp_path):
+    run, result = recorded
+    for fmt, name in (('kinematics', 'kinematics.yaml'), ('cia402', 'cia402_home_offset.yaml'),
+                      ('ros2_control', 'fivebar.ros2_control.xacro')):
+        res = identify('--input', result['files']['bag'], '--export', fmt)
+        assert res.returncode == 0, res.stderr
+        assert res.stdout == (run.out_dir / name).read_text(), fmt   # same values, same id
+    target = tmp_path / 'sub' / 'k.yaml'
+    res = identify('--input', result['files']['sweep_csv'], '--export', 'kinematics',
+                   '--output', str(target))
+    assert res.returncode == 0 and target.read_text() == (run.out_dir / 'kinematics.yaml')\
+        .read_text()
+    assert 'exported (kinematics)' in res.stdout
+
+
+@pytest.mark.parametrize('fraction', [0.05, 0.3, 0.6, 0.9, 0.999])
+def test_a_truncated_bag_gives_the_rows_so_far_or_one_line(recorded, tmp_path, fraction):
+    _, result = recorded
+    src = Path(result['files']['bag'])
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    for f in src.iterdir():
+        (bag / f.name).write_bytes(f.read_bytes())
+    mcap = bag / 'bag.mcap'
+    os.truncate(mcap, int(mcap.stat().st_size * fraction))
+    res = identify('--input', str(bag), '--json')
+    assert 'Traceback' not in res.stderr
+    if res.returncode == 0:
+        assert 'the bag is incomplete' in res.stderr
+        assert json.loads(res.stdout)['n_points'] >= 3
+    else:
+        assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1, res.stderr
+        assert res.stderr.startswith('identify: error: ') and 'incomplete' in res.stderr
+    try:
+        sweep = bag_read.read_bag(bag)
+    except bag_read.BagFileError as exc:
+        assert '\n' not in str(exc)
+    else:
+        full = read_sweep(result['files']['sweep_csv'])
+        n = sweep.n_points
+        assert np.array_equal(sweep.meas, full.meas[:n]) and np.array_equal(sweep.dq, full.dq[:n])
+
+
+def test_a_writer_killed_mid_run_leaves_the_points_it_recorded(tmp_path):
+    # a recorder never closed: no metadata.yaml, no MCAP summary; as after a SIGKILL
+    class Killed(BagRecorder):
+        def close(self) -> None:
+            pass
+    rig = FakeRig()
+    run, result, _ = calibrate(rig, settings(tmp_path), recorder=Killed())
+    bag = Path(result['files']['bag'])
+    assert not (bag / 'metadata.yaml').exists()
+    sweep = bag_read.read_bag(bag)
+    assert sweep.n_points == 16 and 'incomplete' in sweep.meta['bag_notes'][0]
+    assert np.array_equal(sweep.meas, read_sweep(result['files']['sweep_csv']).meas)
+
+
+def test_a_failing_recorder_never_fails_the_run_and_record_bag_false_records_nothing(tmp_path):
+    class Broken(BagRecorder):
+        def samples(self, reading) -> None:
+            raise OSError(28, 'No space left on device')
+    run, result, _ = calibrate(FakeRig(), settings(tmp_path / 'a'), recorder=Broken())
+    assert result['state'] == 'done' and result['adopted']
+    assert any(w.startswith('recording stopped: OSError') for w in result['warnings'])
+    run, result, _ = calibrate(FakeRig(), settings(tmp_path / 'b', record_bag=False))
+    assert result['state'] == 'done' and 'bag' not in result['files']
+    assert not (run.run_dir / persist.BAG_DIR).exists()
+
+
+# -- a bag a user recorded with ros2 bag record ------------------------------------------------
+def _user_bag(path: Path, truth: kin.FiveBarParams, sigma: float = 2e-6, seed: int = 4,
+              namespace: str = '') -> None:
+    """1 kHz joint_states, 500 Hz samples stamped with the true instant, commands stamped 0
+    (log time), moves of 50 ms, rests of 300 ms; zeroed at home; the driver runs the nominal
+    model. What ``ros2 bag record joint_command joint_states measured_position`` gives."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    t_ = store.types
+    rng = np.random.default_rng(seed)
+    nominal = kin.NOMINAL
+    grid = np.linspace(-0.02, 0.02, 5)
+    center = kin.forward(nominal.home, nominal).values
+    cmds = kin.inverse(np.array([[center[0] + x, center[1] + y] for x in grid for y in grid]),
+                       nominal).values
+    zero = kin.forward(truth.home, truth).values
+    w = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP)
+    w.open()
+    conn = {k: w.add_connection(f'{namespace}/{k}', m, typestore=store) for k, m in (
+        ('joint_command', 'sensor_msgs/msg/JointState'),
+        ('joint_states', 'sensor_msgs/msg/JointState'),
+        ('measured_position', 'geometry_msgs/msg/PointStamped'))}
+
+    def header(ns: int):
+        return t_['std_msgs/msg/Header'](t_['builtin_interfaces/msg/Time'](ns // 10 ** 9,
+                                                                           ns % 10 ** 9), '')
+
+    def put(key: str, ns: int, msg) -> None:
+        w.write(conn[key], ns, store.serialize_cdr(msg, msg.__msgtype__))
+
+    def joint_state(ns: int, q, v, stamp: bool = True):
+        return t_['sensor_msgs/msg/JointState'](header(ns if stamp else 0),
+                                               ['motor_2', 'motor_1'], np.array([q[1], q[0]]),
+                                               np.array([v[1], v[0]]), np.zeros(0))
+    t = 1_700_000_000 * 10 ** 9
+    q = nominal.home.copy()
+    for target in cmds:
+        put('joint_command', t, joint_state(0, target, (0.0, 0.0), stamp=False))
+        for k in range(350):
+            moving = k < 50
+            qk = q + (target - q) * min(1.0, (k + 1) / 50)
+            v = (target - q) / 0.05 if moving else np.zeros(2)
+            put('joint_states', t, joint_state(t, qk, v))
+            if k % 2 == 0:
+                p = measurement.to_measurement_frame(
+                    kin.forward(truth.home + (qk - nominal.home), truth).values,
+                    measurement.DISPLACEMENT, zero, 0.0) + rng.normal(0, sigma, 2)
+                put('measured_position', t + 1, t_['geometry_msgs/msg/PointStamped'](
+                    header(t), t_['geometry_msgs/msg/Point'](p[0], p[1], 0.0)))
+            t += 1_000_000
+        q = target
+    w.close()
+
+
+def test_a_user_recorded_bag_needs_the_mode_then_identifies_near_the_truth(tmp_path):
+    bag = tmp_path / 'user_bag'
+    _user_bag(bag, PAPER_EXPERIMENT)
+    res = identify('--input', str(bag))
+    assert res.returncode == 2 and 'no sweep_meta' in res.stderr and '--mode' in res.stderr
+    res = identify('--input', str(bag), '--mode', 'displacement', '--json')
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out['n_points'] == 25
+    assert np.allclose(out['home_position'], PAPER_EXPERIMENT.home, atol=2e-4)
+    assert np.allclose(out['link_lengths'], PAPER_EXPERIMENT.link_lengths, atol=1e-5)
+    sweep = bag_read.read_bag(bag, mode='displacement')
+    # 100 ms of samples after the 200 ms settle, at 500 Hz (less the odd MAD outlier)
+    assert np.all((sweep.n_samples >= 47) & (sweep.n_samples <= 50))
+
+
+def test_a_user_bag_of_two_rigs_needs_the_namespace(tmp_path):
+    bag = tmp_path / 'two'
+    _user_bag(bag, PAPER_EXPERIMENT, namespace='/robot1')
+    # a second rig's topics in the same bag
+    import shutil
+    other = tmp_path / 'other'
+    _user_bag(other, PAPER_EXPERIMENT, namespace='/robot2')
+    merged = tmp_path / 'merged'
+    store = get_typestore(Stores.ROS2_JAZZY)
+    w = Writer(merged, version=8, storage_plugin=StoragePlugin.MCAP)
+    w.open()
+    conns: dict = {}
+    for src in (bag, other):
+        with Reader(src) as r:
+            for c, t, raw in r.messages():
+                if c.topic not in conns:
+                    conns[c.topic] = w.add_connection(c.topic, c.msgtype, typestore=store)
+                w.write(conns[c.topic], t, raw)
+    w.close()
+    shutil.rmtree(other)
+    res = identify('--input', str(merged), '--mode', 'displacement')
+    assert res.returncode == 2 and 'several joint_command topics' in res.stderr
+    res = identify('--input', str(merged), '--mode', 'displacement', '--namespace', '/robot2',
+                   '--json')
+    assert res.returncode == 0, res.stderr
+    assert np.allclose(json.loads(res.stdout)['home_position'], PAPER_EXPERIMENT.home,
+                       atol=2e-4)
