@@ -29,13 +29,13 @@ DRIVER = f'/{names.DRIVER_NODE}'
 class InProcess:
     """The driver and a client node in one Context, spun by a thread joined at teardown."""
 
-    def __init__(self, domain: int):
+    def __init__(self, domain: int, extra: dict | None = None):
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)
         overrides = {names.P_BACKEND: names.BACKEND_CIA402, names.P_CAN_INTERFACE: 'virtual',
                      names.P_CAN_CHANNEL: f'driver-test-{os.getpid()}',
                      names.P_SIM_PROFILE: 'paper_experiment', names.P_TIME_SCALE: 50.0,
-                     names.P_SIM_SEED: 1}
+                     names.P_SIM_SEED: 1, **(extra or {})}
         self.driver = DriverNode(context=self.context, parameter_overrides=[
             Parameter(k, value=v) for k, v in overrides.items()])
         self.client = rclpy.create_node('cia402_test_client', context=self.context)

@@ -22,9 +22,11 @@ sweep. SI throughout (rad, m); ``calibration_id`` names a calibration in every f
   homing (methods 3-6: switch, then the index) position actual value x 2 pi /
   counts_per_revolution is the calibrated joint angle, measured from the encoder zero of the
   nominal design (the angle from +x, counter-clockwise, of docs and REFERENCE). Writing it to a
-  drive (SDO 0x607C sub 0, then store with 0x1010 if wanted) is the drive backend's: it calls
-  ``cia402_home_offsets(home_position, counts_per_revolution)``. A drive whose position unit is
-  not one encoder count (factor group 0x608F / 0x6091 / 0x6092) needs the value converted.
+  drive (SDO 0x607C sub 0, stored with 0x1010) is the driver's cia402 backend's, with
+  ``write_home_offset: true``: it computes the same counts with
+  ``fivebar_driver.cia402_protocol.home_offset_counts`` (the driver does not import this
+  package; a test checks that both agree). A drive whose position unit is not one encoder
+  count (factor group 0x608F / 0x6091 / 0x6092) needs the value converted.
 * ``kinematics`` (``kinematics.yaml``): the driver's parameters in ``--params-file`` format (as
   calibration.yaml) plus ``calibration.id``, ``calibration.sensor``, ``calibration.date``,
   ``calibration.robot``, ``calibration.method``, ``calibration.param_set``.

@@ -25,6 +25,12 @@ index distance the index-slip check needs comes from the drive's object 0x2100 w
 has one (NaN otherwise). Faults (statusword bit 3, EMCY, a homing error, a heartbeat missing for
 ``heartbeat_timeout``, a drive that left OPERATIONAL or rebooted) latch a one-line ``fault`` on
 the state; a fault quick-stops the other drive; motion is refused until ``reset_fault``.
+
+Home offset: 0x607C = 0, or with ``write_home_offset`` the adopted home_position in counts
+(``adopt_home``, stored with 0x1010), so that the drive's own homing reports the calibrated
+angle. The backend subtracts the 0x607C in effect at the last homing from position actual (and
+adds it to targets): ``MotorState.counts`` count from the home index either way, and the driver's
+joint angles do not change with the setting.
 """
 
 from __future__ import annotations
@@ -83,6 +89,8 @@ class Cia402Settings:
     heartbeat_timeout: float = 0.5      # s
     sdo_timeout: float = 0.3            # s per SDO request
     pdo_timeout: float = 0.05           # s: how long a cycle waits for the drives' TPDOs
+    #: 0x607C = home_position (counts), stored with 0x1010; False: 0x607C = 0, not stored
+    write_home_offset: bool = False
 
     @property
     def bus_text(self) -> str:
@@ -125,6 +133,10 @@ class DriveAxis:
         self.comm_lost = self.rebooted = self.expect_operational = False
         self.last_heartbeat = -math.inf
         self.phase, self.mark = '', 0                  # homing: '' arming starting done
+        # home offset, position units: what 0x607C holds (as written here), and what it held
+        # at the drive's last homing (position actual at the home index: the backend's zero)
+        self.home_offset = self.homed_offset = 0
+        self.home_counts = 0                           # 0x607C wanted, counts
         od = self.node.object_dictionary
         missing = [f'{"R" if t == "rx" else "T"}PDO{n}' for t, layout in
                    (('rx', RPDO_LAYOUT), ('tx', TPDO_LAYOUT)) for n in layout
@@ -211,11 +223,39 @@ class DriveAxis:
         self.write(p402.HOMING_SPEEDS, speed, 1)
         self.write(p402.HOMING_SPEEDS, speed, 2)
         self.write(p402.HOMING_ACCELERATION, int(self.units.to_units(config.homing_acceleration)))
-        self.write(p402.HOME_OFFSET, 0)
+        if s.write_home_offset:
+            self.set_home_offset(self.units.of_counts(self.home_counts,
+                                                      config.counts_per_revolution))
+        else:
+            self.write(p402.HOME_OFFSET, 0)
+            self.home_offset = 0
         self.write(p402.HEARTBEAT_TIME, max(1, round(s.heartbeat_timeout * 250.0)))
         if s.sync_period > 0:
             self.write(p402.COMM_CYCLE_PERIOD, round(s.sync_period * 1e6))
         self._map_pdos()
+
+    def set_home_offset(self, value: int) -> int:
+        """0x607C = ``value`` (position units), stored (0x1010 sub 1 'save'); the value before.
+
+        Unchanged: nothing written, nothing stored. A refused store (BackendError, one line)
+        writes the previous value back first: the drive then holds what it held.
+        """
+        previous = self.read(p402.HOME_OFFSET)
+        if previous == value:
+            self.home_offset = value
+            return previous
+        self.write(p402.HOME_OFFSET, value, what=f'home offset {value}')
+        try:
+            self.write(p402.STORE_PARAMETERS, p402.SAVE_SIGNATURE, 1, 'save')
+        except BackendError as exc:
+            try:
+                self.write(p402.HOME_OFFSET, previous, what=f'home offset {previous}')
+            except BackendError as undo:
+                raise BackendError(f'{exc}; 0x607C not set back to {previous}: '
+                                   f'{str(undo).removeprefix(f"{self.label}: ")}') from None
+            raise BackendError(f'{exc}; 0x607C set back to {previous}') from None
+        self.home_offset = value
+        return previous
 
     def _map_pdos(self) -> None:
         for pdos, layout in ((self.node.rpdo, RPDO_LAYOUT), (self.node.tpdo, TPDO_LAYOUT)):
@@ -384,6 +424,8 @@ class Cia402Backend:
         self._inactive_write = False
         self._cycle_us: int | None = None
         self._switch_to_index = np.full(2, np.nan)
+        #: home_position (rad) whose counts 0x607C holds (``write_home_offset``)
+        self.home_position: tuple[float, ...] = (0.0, 0.0)
 
     # -- lifecycle -------------------------------------------------------------------------------
     def configure(self, config: BackendConfig) -> None:
@@ -399,6 +441,9 @@ class Cia402Backend:
             raise BackendError(f'cannot open CAN {s.bus_text}: {_first_line(exc)}') from None
         self.axes = [DriveAxis(self.network, int(n), s.eds, name, s, self._cond)
                      for n, name in zip(s.node_ids, JOINT_NAMES, strict=True)]
+        counts = self._home_counts(self.home_position)
+        for axis, c in zip(self.axes, counts, strict=True):
+            axis.home_counts = c
         for axis in self.axes:
             try:
                 axis.probe()
@@ -411,6 +456,39 @@ class Cia402Backend:
         for axis in self.axes:
             axis.wait_operational()
         self._cycle_us = None
+
+    def _home_counts(self, home: Sequence[float]) -> list[int]:
+        if not self.settings.write_home_offset:
+            return [0, 0]
+        try:
+            return [p402.home_offset_counts(float(a), self.config.counts_per_revolution)
+                    for a in home]
+        except ValueError as exc:
+            raise BackendError(str(exc)) from None
+
+    def adopt_home(self, home: Sequence[float]) -> None:
+        """The driver adopts ``home`` (rad): with ``write_home_offset``, 0x607C of each drive =
+        its counts, stored; effective from the next homing. BackendError (one line) where a
+        drive refuses: every drive then holds the 0x607C it held (written back, stored)."""
+        if not self.settings.write_home_offset:
+            return
+        counts = self._home_counts(home)
+        cpr = self.config.counts_per_revolution
+        done: list[tuple[DriveAxis, int]] = []
+        for axis, c in zip(self.axes, counts, strict=True):
+            try:
+                done.append((axis, axis.set_home_offset(axis.units.of_counts(c, cpr))))
+            except BackendError as exc:
+                undo = []
+                for ok, previous in done:
+                    try:
+                        ok.set_home_offset(previous)
+                    except BackendError as again:
+                        undo.append(str(again))
+                raise BackendError('; '.join([str(exc), *undo])) from None
+        for axis, c in zip(self.axes, counts, strict=True):
+            axis.home_counts = c
+        self.home_position = tuple(float(a) for a in home)
 
     def _no_answer(self, axis: DriveAxis) -> str:
         """Why a node does not answer: not there (a wrong node id) or SDO silent."""
@@ -482,7 +560,7 @@ class Cia402Backend:
             velocity = np.zeros(2) if command.velocity is None else command.velocity
             for axis, q, v in zip(self.axes, command.position, velocity, strict=True):
                 axis.mode = p402.CYCLIC_SYNC_POSITION
-                axis.target = int(axis.units.to_units(q))
+                axis.target = int(axis.units.to_units(q)) + axis.homed_offset
                 axis.velocity_offset = int(axis.units.to_units(v))
 
     def read(self, period: float) -> MotorState:
@@ -497,8 +575,9 @@ class Cia402Backend:
             self._fault_reaction()
         cpr = self.config.counts_per_revolution
         with self._cond:
-            counts = np.array([int(a.units.to_counts(a.position, cpr)) for a in self.axes],
-                              dtype=np.int64)
+            # counts from the home index: position actual there is the home offset
+            counts = np.array([int(a.units.to_counts(a.position - a.homed_offset, cpr))
+                               for a in self.axes], dtype=np.int64)
             velocity = np.array([float(a.units.to_rad(a.velocity)) for a in self.axes])
         return MotorState(counts=counts, velocity=velocity, homing=self._homing,
                           homed=self._homed, homing_done=done,
@@ -562,6 +641,7 @@ class Cia402Backend:
         self._switch_to_index = np.array([self._switch_distance(a) for a in self.axes])
         for axis in self.axes:
             axis.hold()
+            axis.homed_offset = axis.home_offset      # the drive zeroed on it, at the index
         self._homing, self._homed = False, True
         return True
 
@@ -586,6 +666,8 @@ class Cia402Backend:
             return
         rebooted = any(a.rebooted for a in self.axes)
         for axis in self.axes:
+            if axis.rebooted:
+                axis.homed_offset = 0        # its homing is lost with its counter
             axis.reset(self.config)
         self._cycle_us = None            # a rebooted drive forgot its cycle period
         if rebooted:
@@ -610,8 +692,8 @@ def find_eds(name: str) -> str:
 
 
 def settings_from(interface: str, channel: str, node_ids: Sequence[int], eds: str,
-                  homing_method: int, sync_period: float, heartbeat_timeout: float
-                  ) -> Cia402Settings:
+                  homing_method: int, sync_period: float, heartbeat_timeout: float,
+                  write_home_offset: bool = False) -> Cia402Settings:
     """Checked settings (BackendError with one line if they are wrong)."""
     if interface not in ('virtual', 'socketcan'):
         raise BackendError(f"can_interface must be 'virtual' or 'socketcan', got {interface!r}")
@@ -622,4 +704,5 @@ def settings_from(interface: str, channel: str, node_ids: Sequence[int], eds: st
         raise BackendError(f'homing_method must be one of 3, 4, 5, 6 (home switch and index '
                            f'pulse), got {homing_method}')
     return Cia402Settings(interface, channel, (ids[0], ids[1]), eds, int(homing_method),
-                          float(sync_period), float(heartbeat_timeout))
+                          float(sync_period), float(heartbeat_timeout),
+                          write_home_offset=bool(write_home_offset))

@@ -47,6 +47,7 @@ SUPPORTED_MODES = 0x6502
 #: homing zeroed on, position units, as the drive measured it in its last homing.
 SWITCH_TO_INDEX = 0x2100
 
+INTEGER32 = (-2 ** 31, 2 ** 31 - 1)
 #: Device type 0x1000, low 16 bits: the device profile number.
 PROFILE_402 = 402
 #: 0x1010 sub 1 write that stores the parameters ('save' in ASCII, little endian).
@@ -256,6 +257,11 @@ class PositionUnits:
     def to_rad(self, units: npt.ArrayLike) -> np.ndarray:
         return np.asarray(units, dtype=float) * self.angle
 
+    def of_counts(self, counts: int, counts_per_revolution: int) -> int:
+        """Position units (nearest) of ``counts`` driver counts."""
+        scale = self.per_revolution / Fraction(counts_per_revolution)
+        return int(counts) if scale == 1 else int(round(counts * scale))
+
     def to_counts(self, units: npt.ArrayLike, counts_per_revolution: int) -> np.ndarray:
         """Driver counts (``counts_per_revolution`` per revolution) of position units."""
         scale = Fraction(counts_per_revolution) / self.per_revolution
@@ -263,3 +269,18 @@ class PositionUnits:
         if scale == 1:
             return u.copy()
         return np.round(u * float(scale)).astype(np.int64)
+
+
+def home_offset_counts(angle: float, counts_per_revolution: int) -> int:
+    """The home offset 0x607C (INTEGER32, counts, nearest) of a home at ``angle`` rad.
+
+    After the drive's own homing, position actual value (0x6064) = this at the home index, so
+    position actual x 2 pi / counts_per_revolution is the angle from +x (within half a count).
+    The same convention as ``fivebar_calibration.exports.home_offset_counts`` (tested to
+    agree); ValueError when it is not finite or beyond INTEGER32.
+    """
+    counts = angle * counts_per_revolution / (2.0 * math.pi)
+    if not math.isfinite(counts) or not INTEGER32[0] <= round(counts) <= INTEGER32[1]:
+        raise ValueError(f'home offset {angle!r} rad at {counts_per_revolution} counts per '
+                         'revolution is beyond INTEGER32')
+    return int(round(counts))

@@ -228,7 +228,8 @@ class DriverNode(Node):
         return f'loaded {path}: {", ".join(found)}'
 
     def _check_parameters(self, parameters: Sequence[Parameter]) -> SetParametersResult:
-        """On-set: validate only (no side effects); unknown names pass through."""
+        """On-set: validate (unknown names pass through), then tell the hardware a new
+        home_position (``MotorHardware.adopt_home``; refused if it refuses)."""
         changes = {p.name: p.value for p in parameters}
         state = self.controller.state
         busy = self.controller.busy_reason() if state in (HOMING, MOVING) else None
@@ -236,6 +237,14 @@ class DriverNode(Node):
                                                names.P_JOINT_UPPER)}
         reason = params.check_driver_write(changes, current, self.bounds, busy,
                                            self.controller.reading.counts * self.controller.step)
+        adopt = self.hardware.adopt_home
+        if reason is None and names.P_HOME_POSITION in changes and adopt is not None:
+            # the one side effect, last: the drives' home offset (write_home_offset); a drive
+            # that refuses it refuses the write, and holds what it held
+            try:
+                adopt(changes[names.P_HOME_POSITION])
+            except hardware.BackendError as exc:
+                reason = f'home_position not adopted: {exc}'
         return SetParametersResult(successful=reason is None, reason=reason or '')
 
     def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:

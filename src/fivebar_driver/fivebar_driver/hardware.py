@@ -34,6 +34,9 @@ class MotorHardware:
     status: dict[str, str] = field(default_factory=dict)  # extra ~/status values
     label: str = ''                                # for the ready line
     closers: list[Callable[[], None]] = field(default_factory=list)  # buses, threads
+    #: Told each home_position the driver is about to adopt (rad); BackendError (one line):
+    #: refused, the hardware unchanged. None: the hardware does not care.
+    adopt_home: Callable[[Sequence[float]], None] | None = None
 
     def close(self) -> None:
         """Release what the hardware holds (after ``deactivate``): buses, threads."""
@@ -95,18 +98,23 @@ def _cia402_motors(read: ParameterReader) -> MotorHardware:
     s = cia402.settings_from(
         read(names.P_CAN_INTERFACE), read(names.P_CAN_CHANNEL), read(names.P_NODE_IDS),
         cia402.find_eds(read(names.P_EDS_FILE)), read(names.P_HOMING_METHOD),
-        read(names.P_SYNC_PERIOD), read(names.P_HEARTBEAT_TIMEOUT))
+        read(names.P_SYNC_PERIOD), read(names.P_HEARTBEAT_TIMEOUT),
+        read(names.P_WRITE_HOME_OFFSET))
     virtual = s.interface == names.CAN_VIRTUAL
     if (s.sync_period > 0 or not virtual) and read(names.P_TIME_SCALE) != 1.0:
         raise BackendError('time_scale must be 1.0 with ' + (
             f'sync_period {s.sync_period:g} s (the drives keep their own clock)' if virtual
             else 'real drives (can_interface socketcan)'))
     status = {names.DRIVER_KEY_CAN: f'{s.interface} {s.channel}, nodes {s.node_ids[0]} '
-                                    f'{s.node_ids[1]}, homing method {s.homing_method}'}
+                                    f'{s.node_ids[1]}, homing method {s.homing_method}'
+                                    + (', home offset written' if s.write_home_offset else '')}
     label = f'CiA 402 drives on {s.bus_text} ({status[names.DRIVER_KEY_CAN]})'
     motors = cia402.Cia402Backend(s)
+    # the home_position adopted at start (calibration_file, start values or nominal)
+    motors.home_position = tuple(float(a) for a in read(names.P_HOME_POSITION))
+    adopt = motors.adopt_home if s.write_home_offset else None
     if not virtual:
-        return MotorHardware(motors, None, status, label, [motors.close])
+        return MotorHardware(motors, None, status, label, [motors.close], adopt)
     profile = _profile(read(names.P_SIM_PROFILE))
     rig = sim_cia402.SimulatedCia402Rig(
         profile, s.channel, s.node_ids, s.eds, read(names.P_COUNTS_PER_REV),
@@ -114,7 +122,7 @@ def _cia402_motors(read: ParameterReader) -> MotorHardware:
     status[names.DRIVER_KEY_SIM_PROFILE] = profile.name
     return MotorHardware(motors, rig.simulation, status,
                          f'{label}, simulated drives, profile {profile.name}',
-                         [motors.close, rig.close])
+                         [motors.close, rig.close], adopt)
 
 
 MOTOR_BACKENDS: dict[str, BackendKind[MotorHardware]] = {

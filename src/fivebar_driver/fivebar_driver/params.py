@@ -132,6 +132,11 @@ CIA402_MOTOR_PARAMS = (
     ParamSpec(names.P_HEARTBEAT_TIMEOUT, 0.5,
               'a drive whose heartbeat (0x1017, set to a quarter of this) is missing this long '
               'is a fault', 's', (0.01, 10.0), read_only=True),
+    ParamSpec(names.P_WRITE_HOME_OFFSET, False,
+              'write home_position to the drives as their home offset 0x607C (counts) and '
+              'store it (0x1010) at start and on every adopted home_position; the homing of '
+              'the drives then reports the calibrated angle (joint_states unchanged)',
+              read_only=True),
     *SIM_MOTOR_PARAMS,
 )
 

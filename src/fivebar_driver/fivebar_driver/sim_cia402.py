@@ -39,6 +39,8 @@ from fivebar_interfaces_py import kinematics
 
 #: SDO abort: value range of parameter exceeded (an unsupported homing method or mode).
 ABORT_VALUE_RANGE = 0x06090030
+#: SDO abort: data cannot be transferred or stored to the application (a refused store).
+ABORT_CANNOT_STORE = 0x08000020
 #: Homing gives up (homing error) after this much travel without finding switch and index.
 MAX_HOMING_TRAVEL = 2.0 * math.pi
 MODES = (p402.PROFILE_POSITION, p402.HOMING, p402.CYCLIC_SYNC_POSITION)
@@ -114,6 +116,8 @@ class SimulatedDrive:
         self.encoder, self.switch, self.rng = encoder, switch, rng
         self.units = p402.PositionUnits.from_objects((encoder.counts_per_revolution, 1))
         self.answers_sdo = answers_sdo
+        #: fault injection (tests): 0x1010 'save' is refused with ABORT_CANNOT_STORE
+        self.refuse_store = False
         self._lock = threading.RLock()
         self._stored: dict[int, dict[int, bytes]] = {}
         self.node.add_read_callback(self._on_read)
@@ -219,6 +223,14 @@ class SimulatedDrive:
             return int(var.value if var.value is not None else (var.default or 0))
         return int(var.decode_raw(data))
 
+    def stored_value(self, index: int, subindex: int = 0) -> int | None:
+        """The object's value as stored by 0x1010 (what a power cycle restores); None: none."""
+        od = self.node.object_dictionary[index]
+        var = od if isinstance(od, ODVariable) else od[subindex]
+        with self._lock:
+            data = self._stored.get(index, {}).get(subindex)
+        return None if data is None else int(var.decode_raw(data))
+
     def _on_read(self, index: int, subindex: int, od) -> int | None:
         return self.value(index) if index in LIVE else None
 
@@ -242,6 +254,8 @@ class SimulatedDrive:
             elif index == p402.HOMING_METHOD and int(value) not in p402.HOMING_METHODS:
                 raise SdoAbortedError(ABORT_VALUE_RANGE)
             elif index == p402.STORE_PARAMETERS and value == p402.SAVE_SIGNATURE:
+                if self.refuse_store:
+                    raise SdoAbortedError(ABORT_CANNOT_STORE)
                 self._stored = {i: dict(s) for i, s in self.node.data_store.items()}
 
     def _set_mode(self, mode: int) -> None:
