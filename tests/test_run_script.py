@@ -34,7 +34,7 @@ def _env(domain: int | None, tmp_path: Path, **extra: str) -> dict[str, str]:
     env = ros_env(domain) if domain is not None else dict(os.environ)
     if domain is None:
         env.pop('ROS_DOMAIN_ID', None)
-    for name in ('FIVEBAR_MODE', 'FIVEBAR_PROFILE', 'FIVEBAR_TIME_SCALE'):
+    for name in ('FIVEBAR_MODE', 'FIVEBAR_PROFILE', 'FIVEBAR_TIME_SCALE', 'FIVEBAR_BACKEND'):
         env.pop(name, None)
     env.update({'ROS_HOME': str(tmp_path / 'ros_home'), 'TMPDIR': str(tmp_path)}, **extra)
     return env
@@ -74,8 +74,10 @@ def test_env_sh_puts_the_installed_executables_on_path():
     ({'FIVEBAR_PROFILE': 'nowhere/x.yaml'}, (), 'FIVEBAR_PROFILE=nowhere/x.yaml: no such file'),
     ({}, ('-p', 'mode:=absolute'), 'use FIVEBAR_MODE=absolute scripts/run'),
     ({}, ('-p', 'sim_profile:=nominal'), 'use FIVEBAR_PROFILE=nominal scripts/run'),
+    ({'FIVEBAR_BACKEND': 'ethercat'}, (), 'FIVEBAR_BACKEND=ethercat: must be sim or cia402'),
+    ({}, ('-p', 'backend:=cia402'), 'use FIVEBAR_BACKEND=cia402 scripts/run'),
 ], ids=['time-scale-0', 'time-scale-text', 'time-scale-high', 'mode', 'profile-file',
-        '-p-mode', '-p-sim-profile'])
+        '-p-mode', '-p-sim-profile', 'backend', '-p-backend'])
 def test_a_bad_setting_is_refused_at_once_with_one_line(tmp_path, env, args, words):
     proc, took = _run(_env(None, tmp_path, **env), *args, timeout=30)
     assert proc.returncode == 2, proc.stderr
@@ -127,6 +129,8 @@ def test_the_launch_file_gives_one_mode_and_one_profile_to_every_part(monkeypatc
     assert nodes['interferometer']['mode'] == mode and nodes['calibrate']['mode'] == mode
     assert nodes['interferometer']['sim_profile'] == profile
     assert nodes['driver']['sim_profile'] == profile
+    assert declared['backend'] == 'sim'
+    assert nodes['driver']['backend'] == kinds['LaunchConfiguration']('backend')
 
 
 # -- multi-process --------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """The simulated rig and the calibration node, as scripts/run brings them up (for launch_ros).
 
     ros2 launch fivebar_calibration sim.launch.py [namespace:=/robot1] [time_scale:=10.0] \
-        [mode:=displacement|absolute] [sim_profile:=paper_experiment]
+        [mode:=displacement|absolute] [sim_profile:=paper_experiment] [backend:=sim|cia402]
     ros2 service call /fivebar_calibration/start std_srvs/srv/Trigger
 
 Driver (truth: the paper's experiment), interferometer (sigma 0.01 mm per axis, displacement
@@ -11,8 +11,8 @@ scripts/run. Unlike scripts/run it does not start a calibration: call ``~/start`
 One setting per concept, as scripts/run has them (FIVEBAR_MODE, FIVEBAR_PROFILE,
 FIVEBAR_TIME_SCALE): ``mode`` reaches the interferometer and the calibration (they must agree,
 or ``~/start`` refuses), ``sim_profile`` every simulated part (the driver's true robot and the
-interferometer's frame rotation), ``time_scale`` the driver. Plain ``Node`` actions only: the
-PyPI wheels lack the composition interfaces that composable nodes need.
+interferometer's frame rotation), ``time_scale`` and ``backend`` the driver. Plain ``Node``
+actions only: the PyPI wheels lack the composition interfaces that composable nodes need.
 """
 
 from pathlib import Path
@@ -32,6 +32,7 @@ def generate_launch_description() -> LaunchDescription:
     time_scale = LaunchConfiguration('time_scale')
     profile = LaunchConfiguration('sim_profile')
     mode = LaunchConfiguration('mode')
+    backend = LaunchConfiguration('backend')
     return LaunchDescription([
         DeclareLaunchArgument('namespace', default_value='',
                               description='namespace of the rig, e.g. /robot1'),
@@ -44,10 +45,15 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('mode', default_value='displacement',
                               description='measurement mode, displacement | absolute: the '
                                           'interferometer and the calibration'),
+        DeclareLaunchArgument('backend', default_value='sim',
+                              description="the driver's motors: sim, or cia402 (two simulated "
+                                          'CiA 402 drives on the in-process virtual CAN bus)'),
         Node(package='fivebar_driver', executable='driver', name='fivebar_driver',
              namespace=namespace, output='screen',
              parameters=[str(driver_config / 'driver.yaml'), {
-                 'sim_profile': profile,
+                 'sim_profile': profile, 'backend': backend,
+                 # read by the cia402 backend only (ignored by sim: it declares no such name)
+                 'can_interface': 'virtual',
                  'time_scale': ParameterValue(time_scale, value_type=float),
                  'publish_rate': 500.0}]),
         Node(package='fivebar_driver', executable='interferometer', name='interferometer',
