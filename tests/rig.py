@@ -56,6 +56,8 @@ def interferometer_args(rate: float = 500.0, *extra: str) -> list[str]:
 def calibration_args(out: Path | None, *extra: str) -> list[str]:
     args = ['--ros-args', '--params-file', str(CAL_CONFIG), '-p', 'grid_size:=4', '-p',
             'samples_per_point:=10', '-p', 'verify_points:=4', '-p', 'discovery_timeout:=15.0',
+            # a process restarted under load may answer its first service call late
+            '-p', 'service_timeout:=15.0',
             '-p', 'point_timeout:=20.0']
     if out is not None:
         args += ['-p', f'output_dir:={out}']

@@ -223,6 +223,9 @@ class RosRig(RosLink):
         def sampled():
             self._faults(label)
             if window.done():
+                # closed here, under the lock: a sample arriving after this one would change
+                # the outlier test of what was judged enough
+                d.window = None
                 return True
             now = time.monotonic()
             silent = now - max(d.js_time, opened)
