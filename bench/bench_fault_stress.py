@@ -3,10 +3,10 @@
 
     source scripts/env.sh && python bench/bench_fault_stress.py [--runs 20] [--load 2]
 
-Starts ``--load`` busy processes (plain Python loops, niced to 0 like the tests; each stops by
-itself after ``--max-seconds``) and runs ``pytest tests/test_faults.py`` ``--runs`` times in a
-row while they spin. Target (issue 8): every run passes. Prints one line per run and a RESULT
-line with the pass count and the wall time per run.
+Starts ``--load`` busy processes (plain Python loops at the tests' priority; each stops by
+itself after ``--max-seconds``) and runs ``pytest tests/test_faults.py -n 2`` (as scripts/test
+runs it) ``--runs`` times in a row while they spin. Target (issue 8): every run passes.
+Prints one line per run and a RESULT line with the pass count and the wall time per run.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--max-seconds', type=float, default=3600.0,
                    help='the load stops by itself after this long')
     p.add_argument('-k', default='', help='pytest -k expression (default: all fault tests)')
+    p.add_argument('--workers', type=int, default=2, help='pytest-xdist workers, as scripts/test')
     args = p.parse_args(argv)
     burners = [mp.Process(target=_burn, args=(args.max_seconds,), daemon=True)
                for _ in range(args.load)]
@@ -44,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for i in range(args.runs):
             cmd = [sys.executable, '-m', 'pytest', str(ROOT / 'tests' / 'test_faults.py'), '-q',
-                   '-p', 'no:cacheprovider'] + (['-k', args.k] if args.k else [])
+                   '-p', 'no:cacheprovider', '-n', str(args.workers)] + \
+                (['-k', args.k] if args.k else [])
             t0 = time.monotonic()
             out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
             walls.append(time.monotonic() - t0)
