@@ -17,17 +17,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from fivebar_calibration import rig_port as port
 from fivebar_calibration import rig_rules as rules
 from fivebar_calibration import sampling
-from fivebar_calibration.rig_port import (
-    CancelledError,
-    DiagStatus,
-    RefusedError,
-    RigInfo,
-    RunError,
-    SampleSpec,
-    Waits,
-)
 from fivebar_interfaces_py import kinematics, measurement, names
 from fivebar_interfaces_py.kinematics import FiveBarParams
 
@@ -59,7 +51,7 @@ class FakeRig:
         self.lag = False               # the sensor keeps showing the previous point
         self._last = np.zeros(2)
         self.clock_ns = 1_000_000_000   # the sensor's stamps: one sample a microsecond (rate)
-        self.waits = Waits()
+        self.waits = port.Waits()
         self.expected: dict | None = None
         self.hooks: dict[tuple[str, int], Callable[[FakeRig], None]] = {}
         self.calls: dict[str, int] = defaultdict(int)
@@ -90,10 +82,10 @@ class FakeRig:
 
     def _check(self) -> None:
         if self.waits.cancel.is_set():
-            raise CancelledError()
+            raise port.CancelledError()
 
     # -- RigPort -------------------------------------------------------------------------------
-    def open(self, waits: Waits) -> None:
+    def open(self, waits: port.Waits) -> None:
         self.waits = waits
         self.opened += 1
         self.run_epoch = None
@@ -101,16 +93,16 @@ class FakeRig:
     def close(self) -> None:
         self.closed += 1
 
-    def describe(self, waits: Waits) -> RigInfo:
+    def describe(self, waits: port.Waits) -> port.RigInfo:
         self._check()
         self.event('describe')
         g = self.geometry
-        return RigInfo('/fake_driver', '/fake_interferometer',
-                       np.array(g[names.P_HOME_POSITION]), np.array(g[names.P_LINK_LENGTHS]),
-                       np.array(g[names.P_LINK_LENGTHS_EXTENDED]), self.nominal, self.model(),
-                       self.mode, margin=0.1, lower=[-0.5, 1.1416], upper=[2.0, 3.6416],
-                       step=STEP, time_scale=1e6, max_velocity=2.0, max_acceleration=20.0,
-                       rate=1e6, noise_sigma=[self.sigma, self.sigma], publish_rate=1e6)
+        return port.RigInfo('/fake_driver', '/fake_interferometer',
+                            np.array(g[names.P_HOME_POSITION]), np.array(g[names.P_LINK_LENGTHS]),
+                            np.array(g[names.P_LINK_LENGTHS_EXTENDED]), self.nominal, self.model(),
+                            self.mode, margin=0.1, lower=[-0.5, 1.1416], upper=[2.0, 3.6416],
+                            step=STEP, time_scale=1e6, max_velocity=2.0, max_acceleration=20.0,
+                            rate=1e6, noise_sigma=[self.sigma, self.sigma], publish_rate=1e6)
 
     def check_free(self) -> None:
         self.event('check_free')
@@ -137,13 +129,13 @@ class FakeRig:
         self._check()
         self.check_faults(label)
         if not self.homed:
-            raise RunError(f'driver refused the move to {label}: refused: not homed')
+            raise port.RunError(f'driver refused the move to {label}: refused: not homed')
         self.event('move')
         model = self.model()
         if pose is not None:
             res = kinematics.inverse(np.asarray(pose, dtype=float), model, 0.0)
             if not res.ok:
-                raise RunError(f'driver refused the move to {label}: refused: out of reach')
+                raise port.RunError(f'driver refused the move to {label}: refused: out of reach')
             joints = res.values
         self.dq = np.round((np.asarray(joints, dtype=float) - model.home) / STEP) * STEP
         self.log.append(f'move {label}')
@@ -154,13 +146,13 @@ class FakeRig:
         self._check_geometry(label)   # a broken beam is cleared by the zero that follows
         q = self.model().home + self.dq
         if target is not None and np.max(np.abs(q - target)) > tol:
-            raise RunError(f'timed out after {timeout:g} s waiting for {label}')
+            raise port.RunError(f'timed out after {timeout:g} s waiting for {label}')
         return q
 
     def resting(self, target, tol) -> bool:
         return bool(np.max(np.abs(self.model().home + self.dq - target)) <= tol)
 
-    def sample(self, spec: SampleSpec, deadline: float, label: str) -> sampling.Reading:
+    def sample(self, spec: port.SampleSpec, deadline: float, label: str) -> sampling.Reading:
         self._check()
         self.event('sample')
         self.check_faults(label)
@@ -180,7 +172,7 @@ class FakeRig:
         try:
             return window.reading()
         except sampling.SamplingError as exc:
-            raise RunError(f'no valid reading at {label}: {exc}') from None
+            raise port.RunError(f'no valid reading at {label}: {exc}') from None
 
     def pause(self, seconds: float) -> None:
         self._check()
@@ -237,21 +229,21 @@ class FakeRig:
     def rejected_messages(self) -> dict[str, int]:
         return {'joint_states': 0, 'measured_position': 0}
 
-    def sensor_status(self) -> DiagStatus | None:
+    def sensor_status(self) -> port.DiagStatus | None:
         values = {names.DIAG_MODE: self.mode,
                   names.DIAG_ZEROED: names.FLAG_TRUE if self.epoch else names.FLAG_FALSE,
                   names.DIAG_BEAM: names.BEAM_OK if self.beam_ok else names.BEAM_INTERRUPTED,
                   names.DIAG_ZERO_EPOCH: str(self.epoch),
                   names.DIAG_NOISE_SIGMA: f'{self.sigma!r},{self.sigma!r}'}
-        return DiagStatus('/fake_interferometer', 0 if self.beam_ok else 2, 'measuring',
-                            values)
+        return port.DiagStatus('/fake_interferometer', 0 if self.beam_ok else 2, 'measuring',
+                               values)
 
 
-def refuse(message: str, kind: type = RunError) -> Callable[[FakeRig], None]:
+def refuse(message: str, kind: type = port.RunError) -> Callable[[FakeRig], None]:
     """A hook that raises ``kind(message)``."""
     def action(_rig: FakeRig) -> None:
         raise kind(message)
     return action
 
 
-__all__ = ['FakeRig', 'PAPER_EXPERIMENT', 'refuse', 'RefusedError']
+__all__ = ['FakeRig', 'PAPER_EXPERIMENT', 'refuse']
