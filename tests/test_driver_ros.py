@@ -485,7 +485,7 @@ def test_zero_uses_a_ground_truth_stamped_after_the_request(spawn, ros):
         os.killpg(drv.proc.pid, signal.SIGCONT)
     assert not res.success
     assert res.message == ('cannot zero: no ground truth on sim/ground_truth stamped after the '
-                           'request within 2 s')
+                           'request within 4 s')
     assert rig.diag()['zeroed'] == 'false'
     res = ros.call(Trigger, f'{rig.interferometer}/zero')   # the driver runs again
     assert res.success and res.message == 'zeroed: zero_epoch 1', res.message

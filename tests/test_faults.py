@@ -366,13 +366,18 @@ def test_13_two_calibration_nodes_on_one_driver_never_interleave(
     assert first.success, first.message
     run_a = a.run_id(first)
     a.wait_point(2)
-    reason = f'another node ({a.node}) is commanding /{names.JOINT_COMMAND}'
+    # refused because A commands the driver, or (seen first, when B checks during a move)
+    # because the driver is busy: either way before B moves anything
+    reasons = (f'another node ({a.node}) is commanding /{names.JOINT_COMMAND}',
+               f'the driver {a.driver} is busy (moving): another client is using it')
     cli = client(ros_domain, tmp_path, '--node', 'calib_b')
     code, _, err = cli.wait()
-    assert code == 1 and reason in err, (code, err)
-    b_proc.wait_for_log(reason)
+    given = [r for r in reasons if r in err]
+    assert code == 1 and given, (code, err)
+    b_proc.wait_for_log(given[0])
     refused = b.last_result()
-    assert refused['state'] == 'failed' and reason in refused['message']
+    assert refused['state'] == 'failed' and given[0] in refused['message']
+    assert refused['rows'] == 0 and 'homing' not in refused
     result = a.result(run_a)
     assert result['success'], result['message']      # A was not disturbed
     adopted = a.driver_params()

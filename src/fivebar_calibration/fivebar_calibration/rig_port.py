@@ -130,14 +130,14 @@ class RigPort(Protocol):
         it."""
 
     def open(self, waits: Waits) -> None:
-        """The run begins: bind the cancel event and timeouts, take the command channels."""
+        """The run begins: bind the cancel event and timeouts (nothing is commanded yet)."""
 
     def close(self) -> None:
         """The run ended (whatever happened): give the command channels back."""
 
     def home(self) -> str:
         """Home the robot; the driver's answer (switch-to-index distances); RunError if
-        refused."""
+        refused. The first thing a run moves: a port takes its command channels here."""
 
     def zero(self) -> str | None:
         """Zero the sensor at the current position; the new zero epoch; RunError if refused."""

@@ -47,17 +47,23 @@ class RosRig(RosLink):
     def open(self, waits: Waits) -> None:
         self.waits = waits
         if self._pub_cmd is None:
-            # created here and destroyed at the end of the run, from this thread while the
-            # executor spins: without event handlers (see qos.NO_EVENTS_PUB)
+            with self.d.cond:
+                self._bad0 = dict(self.d.bad)
+            self._expected, self._epoch = None, None
+
+    def _take_command_channels(self) -> None:
+        """The run's joint_command and target_pose publishers, created once the checks before
+        motion passed (a run refused there never shows up as a commander of the driver, and
+        another node's run does not yield to it); homing leaves DDS time to match them before
+        the first command. Created from this thread while the executor spins: without event
+        handlers (see qos.NO_EVENTS_PUB)."""
+        if self._pub_cmd is None:
             self._pub_cmd = self.node.create_publisher(
                 JointState, self.joint_command_topic, qos.COMMAND,
                 event_callbacks=qos.NO_EVENTS_PUB)
             self._pub_pose = self.node.create_publisher(
                 PoseStamped, self.target_pose_topic, qos.COMMAND,
                 event_callbacks=qos.NO_EVENTS_PUB)
-            with self.d.cond:
-                self._bad0 = dict(self.d.bad)
-            self._expected, self._epoch = None, None
 
     def close(self) -> None:
         for pub in (self._pub_cmd, self._pub_pose):
@@ -108,6 +114,7 @@ class RosRig(RosLink):
         return out
 
     def home(self) -> str:
+        self._take_command_channels()
         res = self.call(self._home, Trigger.Request(), self.waits.home,
                         f'homing of {self.driver}')
         if not res.success:
@@ -163,7 +170,7 @@ class RosRig(RosLink):
             refused0 = int(d.status[2].get(names.DRIVER_KEY_REFUSED, 0)) if d.status else 0
         stamp = self.node.get_clock().now().to_msg()
         if self._pub_cmd is None or self._pub_pose is None:
-            raise RunError(f'cannot command {label}: the rig is not open (RosRig.open)')
+            raise RunError(f'cannot command {label}: not homed in this run (RosRig.home)')
         if joints is not None:
             self._pub_cmd.publish(conversions.joint_state(stamp, joints))
         elif pose is not None:

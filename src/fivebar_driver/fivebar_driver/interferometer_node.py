@@ -46,8 +46,9 @@ SUMMARY = ('interferometer: two-axis position sensor (the sim backend: a simulat
            'frame interferometer, m), /diagnostics (pub); sim/ground_truth (sub, sim backend). '
            'Services: ~/zero, ~/interrupt_beam (sim backend).')
 #: Wall time (s) ~/zero waits for a position stamped after the request (the driver's slowest
-#: publish_rate is 1 Hz).
-ZERO_TIMEOUT = 2.0
+#: publish_rate is 1 Hz; a driver restarted under load can take seconds to be matched again).
+#: Below the calibration's default service_timeout (5 s), which waits for this answer.
+ZERO_TIMEOUT = 4.0
 DIAGNOSTICS_PERIOD = 1.0  # s; also published on every change
 #: Every parameter any interferometer node may declare, for -h.
 ALL_PARAMS = hardware.all_params(hardware.SENSOR_BACKENDS, params.INTERFEROMETER_PARAMS)
