@@ -72,10 +72,8 @@ class FakeRig:
 
     def model(self) -> FiveBarParams:
         g = self.geometry
-        ext = g[names.P_LINK_LENGTHS_EXTENDED]
-        home = g[names.P_HOME_POSITION]
-        return FiveBarParams(home[0], home[1], *ext) if len(ext) == 5 else \
-            FiveBarParams.from_lengths(home, g[names.P_LINK_LENGTHS])
+        return FiveBarParams.from_parameters(g[names.P_HOME_POSITION], g[names.P_LINK_LENGTHS],
+                                             g[names.P_LINK_LENGTHS_EXTENDED])
 
     def true_point(self) -> np.ndarray:
         return kinematics.forward(self.truth.home + self.dq, self.truth).values

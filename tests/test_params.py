@@ -95,10 +95,10 @@ def test_an_atomic_pair_is_refused_as_a_whole():
 
 
 def test_extended_lengths_override_the_paper_model():
-    model = params.geometry_model([0.7, 2.4], [0.025, 0.07, 0.1],
+    model = k.FiveBarParams.from_parameters([0.7, 2.4], [0.025, 0.07, 0.1],
                                   [0.02497, 0.07005, 0.06996, 0.09995, 0.10004])
     assert (model.l11, model.l12, model.l21, model.l22) == (0.07005, 0.06996, 0.09995, 0.10004)
-    plain = params.geometry_model([0.7, 2.4], [0.025, 0.07, 0.1], [])
+    plain = k.FiveBarParams.from_parameters([0.7, 2.4], [0.025, 0.07, 0.1], [])
     assert plain.symmetric and plain.l11 == 0.07
 
 

@@ -186,7 +186,7 @@ def test_a_driver_write_is_accepted_only_when_whole_and_within_bounds(changes, b
     assert np.all(np.abs(lengths - B.nominal_lengths) <= B.length_bound)
     if ext.size:
         assert np.all(np.abs(ext - B.nominal_extended) <= B.length_bound)
-    assert params.geometry_model(home, lengths, ext).validate() is None
+    assert kin.FiveBarParams.from_parameters(home, lengths, ext).validate() is None
 
 
 @SETTINGS

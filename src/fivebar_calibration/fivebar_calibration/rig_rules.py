@@ -42,8 +42,7 @@ def rig_info(driver: str, sensor: str, d: Mapping[str, Any], i: Mapping[str, Any
     home = np.array(d[names.P_HOME_POSITION], dtype=float)
     lengths = np.array(d[names.P_LINK_LENGTHS], dtype=float)
     ext = np.array(d.get(names.P_LINK_LENGTHS_EXTENDED, []), dtype=float)
-    model = FiveBarParams(home[0], home[1], *ext) if ext.size == 5 else \
-        FiveBarParams.from_lengths(home, lengths)
+    model = FiveBarParams.from_parameters(home, lengths, ext)
     cpr = d.get(names.P_COUNTS_PER_REV)
     return RigInfo(
         driver, sensor, home, lengths, ext, nominal, model, str(i.get(names.P_MODE)),

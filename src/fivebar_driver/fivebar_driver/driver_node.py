@@ -196,8 +196,8 @@ class DriverNode(Node):
 
     def _model(self) -> kinematics.FiveBarParams:
         g = self._geometry_values()
-        return params.geometry_model(g[names.P_HOME_POSITION], g[names.P_LINK_LENGTHS],
-                                     g[names.P_LINK_LENGTHS_EXTENDED])
+        return kinematics.FiveBarParams.from_parameters(
+            g[names.P_HOME_POSITION], g[names.P_LINK_LENGTHS], g[names.P_LINK_LENGTHS_EXTENDED])
 
     def _limits(self) -> Limits:
         return Limits(

@@ -249,15 +249,6 @@ GEOMETRY_CHECKS = {
 }
 
 
-def geometry_model(home: Sequence[float], lengths: Sequence[float],
-                   extended: Sequence[float] = ()) -> kinematics.FiveBarParams:
-    """The believed robot: extended lengths, when given, override (e, l1, l2)."""
-    if len(extended) == 5:
-        e, l11, l12, l21, l22 = (float(x) for x in extended)
-        return kinematics.FiveBarParams(float(home[0]), float(home[1]), e, l11, l12, l21, l22)
-    return kinematics.FiveBarParams.from_lengths(home, lengths)
-
-
 def check_geometry(values: Mapping[str, Any], bounds: GeometryBounds,
                    joint_counts_angle: np.ndarray | None = None) -> str | None:
     """Check a complete set of geometry values (home, lengths, extended) and the model they make.
@@ -269,8 +260,9 @@ def check_geometry(values: Mapping[str, Any], bounds: GeometryBounds,
         reason = check(values[name], bounds)
         if reason:
             return reason
-    model = geometry_model(values[names.P_HOME_POSITION], values[names.P_LINK_LENGTHS],
-                           values[names.P_LINK_LENGTHS_EXTENDED])
+    model = kinematics.FiveBarParams.from_parameters(
+        values[names.P_HOME_POSITION], values[names.P_LINK_LENGTHS],
+        values[names.P_LINK_LENGTHS_EXTENDED])
     reason = model.validate()
     if reason:
         return reason

@@ -71,6 +71,17 @@ class FiveBarParams:
         return cls(float(home[0]), float(home[1]), e, l1, l1, l2, l2)
 
     @classmethod
+    def from_parameters(
+        cls, home: Sequence[float] | np.ndarray, link_lengths: Sequence[float] | np.ndarray,
+        extended: Sequence[float] | np.ndarray = (),
+    ) -> FiveBarParams:
+        """The model a driver's parameters describe: home_position, link_lengths (e, l1, l2)
+        and link_lengths_extended (e, l11, l12, l21, l22), which overrides them when set."""
+        if len(extended) == 5:
+            return cls(float(home[0]), float(home[1]), *(float(v) for v in extended))
+        return cls.from_lengths(home, link_lengths)
+
+    @classmethod
     def from_vector(cls, x: Sequence[float] | np.ndarray) -> FiveBarParams:
         return cls(*(float(v) for v in x))
 
