@@ -79,6 +79,9 @@ FOLLOW_RETRIES = 2
 #: Wall time (s) the homing and zeroing add to the ETA before the first point is measured.
 ETA_OVERHEAD = 1.0
 
+#: A run's ~/start answer until its checks before motion are done.
+NOT_PREPARED = (False, 'not prepared')
+
 __all__ = ['Procedure', 'Run', 'BeamBreakError', 'CancelledError', 'RefusedError', 'RunError']
 
 
@@ -91,7 +94,7 @@ class Run:
     started: str
     t0: float = field(default_factory=time.monotonic)
     cancel: threading.Event = field(default_factory=threading.Event)
-    answer: tuple[bool, str] = (False, 'not prepared')
+    answer: tuple[bool, str] = NOT_PREPARED
     state: str = PREPARING
     point: int = 0
     total: int = 0
@@ -216,8 +219,7 @@ class Procedure:
                 self.port.close()
             except Exception as exc:  # the run's outcome stands; the port's trouble is logged
                 self._log('warn', f'closing the rig connection: {exc}')
-            if not run.answer[0] and run.state in (FAILED, CANCELLED) and \
-                    run.answer[1] == 'not prepared':
+            if run.answer == NOT_PREPARED:   # it ended before its checks did: say why
                 run.answer = (False, run.result.get('message', 'failed'))
             self._on_prepared(run)
         return run.result
