@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -37,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('-k', default='', help='pytest -k expression (default: all fault tests)')
     p.add_argument('--workers', type=int, default=2, help='pytest-xdist workers, as scripts/test')
     args = p.parse_args(argv)
+    # SIGTERM ends the runs like Ctrl-C: the finally clauses stop the load and the tests
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     burners = [mp.Process(target=_burn, args=(args.max_seconds,), daemon=True)
                for _ in range(args.load)]
     for b in burners:
@@ -48,19 +52,29 @@ def main(argv: list[str] | None = None) -> int:
                    '-p', 'no:cacheprovider', '-n', str(args.workers)] + \
                 (['-k', args.k] if args.k else [])
             t0 = time.monotonic()
-            out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+            # a session of its own: a stop of this script stops pytest, its workers and nodes
+            proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True,
+                                    start_new_session=True)
+            try:
+                stdout, _ = proc.communicate()
+            finally:
+                if proc.poll() is None:
+                    os.killpg(proc.pid, signal.SIGTERM)
+                    proc.wait(30.0)
             walls.append(time.monotonic() - t0)
-            tail = (out.stdout.strip().splitlines() or ['(no output)'])[-1]
-            ok = out.returncode == 0
+            tail = (stdout.strip().splitlines() or ['(no output)'])[-1]
+            ok = proc.returncode == 0
             passed += ok
             print(f'run {i + 1:2d}: {"pass" if ok else "FAIL"} in {walls[-1]:.1f} s: {tail}',
                   flush=True)
             if not ok:
-                print(out.stdout[-4000:], flush=True)
+                print(stdout[-4000:], flush=True)
     finally:
         for b in burners:
             b.terminate()
             b.join(5.0)
+    if not walls:
+        return 1
     print(f'RESULT fault tests under load {args.load}: {passed}/{args.runs} runs passed, '
           f'median {sorted(walls)[len(walls) // 2]:.1f} s per run')
     return 0 if passed == args.runs else 1
