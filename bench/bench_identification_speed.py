@@ -13,12 +13,17 @@ started from the nominal model. Targets:
   figure (10k is printed but not judged: fixed costs such as the warm start weigh there);
 * >= 10 x faster than ``scipy.optimize.least_squares`` with its default finite-difference
   Jacobian (``least_squares(residuals, x0, args=(problem,))``: TRF, 2-point differences) on the
-  same data and the same residual function, measured side by side in this run. For context the
+  same data and the same residual function, measured side by side in this run: the two fits
+  alternate, ``--repeat`` runs each, best of each (the median ratio of the rounds is printed
+  too). For context the
   run also times least_squares with our analytic Jacobian (TRF and LM) and the full
   ``identify`` call (fit plus intervals, covariance, statistics).
 
 Timings are the best of ``--repeat`` runs (default 5), wall clock, on whatever else the machine
-is doing: the load average is printed with them.
+is doing: the load average is printed with them. ``--blas-threads 1`` runs with a one-thread
+BLAS: scipy's TRF makes BLAS/LAPACK calls at every iteration, and on a busy 2-core machine the
+threaded BLAS's spinning workers slow it 2-3 x (the fit itself makes no BLAS call over the
+rows), so the one-thread figure is the baseline at its best.
 """
 
 from __future__ import annotations
@@ -49,6 +54,20 @@ def data(n: int, seed: int = 0):
     return sw, prob
 
 
+def best_times(fns: dict, repeat: int) -> dict:
+    """{name: (best wall time, last output, every round's time)}, the fns run in turn for
+    ``repeat`` rounds: interleaved, a change of the machine's load hits every fn alike (timed
+    one after the other, a burst of load during one fn's runs biased the ratio either way)."""
+    times: dict = {k: [] for k in fns}
+    outs: dict = {}
+    for _ in range(repeat):
+        for k, fn in fns.items():
+            t = time.perf_counter()
+            outs[k] = fn()
+            times[k].append(time.perf_counter() - t)
+    return {k: (min(times[k]), outs[k], times[k]) for k in fns}
+
+
 def best_time(fn, repeat: int):
     best, out = np.inf, None
     for _ in range(repeat):
@@ -62,11 +81,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--repeat', type=int, default=5)
     ap.add_argument('--quick', action='store_true', help='small sizes only (smoke run)')
+    ap.add_argument('--blas-threads', type=int, default=0,
+                    help='run with OPENBLAS_NUM_THREADS=N (0: as the environment has it); the '
+                         "threaded BLAS slows scipy's least_squares on a busy 2-core machine")
     args = ap.parse_args()
+    if args.blas_threads > 0 and os.environ.get('OPENBLAS_NUM_THREADS') != str(args.blas_threads):
+        # fixed when numpy loads its BLAS: run again with it set
+        env = {**os.environ, 'OPENBLAS_NUM_THREADS': str(args.blas_threads)}
+        os.execve(sys.executable, [sys.executable, *sys.argv], env)
     sizes = (2000, 5000, 10000) if args.quick else (10_000, 30_000, 100_000, 300_000)
     ref = sizes[-2]
     print(f'load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; best of '
-          f'{args.repeat}')
+          f'{args.repeat}; OPENBLAS_NUM_THREADS {os.environ.get("OPENBLAS_NUM_THREADS", "unset")}')
     per_point = {}
     for n in sizes:
         _, prob_n = data(n)
@@ -76,11 +102,14 @@ def main() -> int:
               f'{res.n_iter} full-data iterations, {res.nfev} residual / {res.njev} Jacobian '
               f'evaluations incl. the warm start ({res.message})')
     sw, prob = data(ref)
-    t_ours, ours = best_time(lambda: reg.fit(prob), args.repeat)
+    # scipy's default: TRF with 2-point finite differences on the same residual function;
+    # timed interleaved with ours, the same number of runs each
+    side = best_times({'ours': lambda: reg.fit(prob),
+                       'fd': lambda: least_squares(mf.residuals, prob.x0, args=(prob,))},
+                      args.repeat)
+    t_ours, ours, rounds_ours = side['ours']
+    t_fd, fd, rounds_fd = side['fd']
     se = np.sqrt(np.diag(covariance(ours.residuals, ours.jac)))
-    # scipy's default: TRF with 2-point finite differences on the same residual function
-    t_fd, fd = best_time(lambda: least_squares(mf.residuals, prob.x0, args=(prob,)),
-                         max(1, args.repeat - 1))
     t_trf, trf = best_time(lambda: least_squares(mf.residuals, prob.x0, jac=mf.jacobian,
                                                  args=(prob,)), max(1, args.repeat - 1))
     t_lm, lm = best_time(lambda: least_squares(mf.residuals, prob.x0, jac=mf.jacobian,
@@ -98,6 +127,9 @@ def main() -> int:
         print(f'    {name:38s}{t:7.3f} s  nfev {r.nfev}, njev {r.njev}; '
               f'{t / t_ours:5.1f} x ours; estimate differs by {dev:.2g} standard errors')
     print(f'    identify() (fit + statistics)         {t_id:7.3f} s  ({rep.message})')
+    pair = np.array(rounds_fd) / np.array(rounds_ours)
+    print(f'INFO default least_squares / ours round by round: median {np.median(pair):.1f} x, '
+          f'range {pair.min():.1f}-{pair.max():.1f} x over {pair.size} interleaved rounds')
     # where the time goes: the shared kinematics (fivebar_interfaces_py) evaluated once
     q = kin.NOMINAL.home + sw.dq
     t_fk, c = best_time(lambda: kin.forward(q, kin.NOMINAL), args.repeat)

@@ -51,9 +51,10 @@ pytestmark = pytest.mark.ros
 
 NOMINAL = {names.P_HOME_POSITION: NOMINAL_HOME, names.P_LINK_LENGTHS: NOMINAL_LENGTHS}
 #: A sweep long enough to hit in the middle whatever the load (25 points of 50 samples at
-#: 500 Hz: about 3 s), short timeouts where the point is the fault, no plots.
+#: 500 Hz: about 3 s), no plots. The sample timeout is where a killed interferometer is seen
+#: (case 2); 2 s, not less: on two loaded cores a live sensor's samples can pause for 0.5 s.
 SWEEP = ('-p', 'grid_size:=5', '-p', 'samples_per_point:=50', '-p', 'plots:=false', '-p',
-         'sample_timeout:=0.5', '-p', 'verify_points:=2')
+         'sample_timeout:=2.0', '-p', 'verify_points:=2')
 #: The run after the fault: small and quick (9 points of 5 samples).
 AGAIN = {'grid_size': 3, 'samples_per_point': 5, 'verify_points': 1}
 

@@ -22,7 +22,10 @@ reading's standard deviation when one is given, flattened as (x_0, y_0, x_1, y_1
 
     least_squares(residuals, problem.x0, jac=jacobian, args=(problem,))
 
-Everything is vectorised over the points; one forward call covers the points and the zero point.
+Everything is vectorised over the points; one forward call covers the points and the zero point,
+and the Jacobian at the x of the last residuals reuses that forward call. ``jacobian_pm`` is the
+Jacobian parameter-major, (p, 2N) C-contiguous, the form Gauss-Newton works with (J^T J and
+J^T r as BLAS products); ``jacobian`` is its transpose, a view in Fortran order.
 """
 
 from __future__ import annotations
@@ -80,6 +83,16 @@ class FitProblem:
     base: np.ndarray               # (8,) full vector: fixed values (free slots overwritten)
     tie: np.ndarray                # (8, p) full-vector slots moved by each free parameter
     _cache: dict = field(default_factory=dict, repr=False)
+    # (2, N[+1]) contiguous joint-increment columns, the zero point appended in displacement
+    # mode: one add gives the joint angles of every forward call (the arrays are not changed
+    # after construction)
+    _dq_cols: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        dq = np.asarray(self.dq, dtype=float)
+        if self.mode == meas_eq.DISPLACEMENT:
+            dq = np.vstack([dq, np.asarray(self.zero_dq, dtype=float)])
+        self._dq_cols = np.ascontiguousarray(dq.T)
 
     @property
     def n_points(self) -> int:
@@ -173,10 +186,9 @@ def make_problem(
 
 def _joint_angles(problem: FitProblem, p: kin.FiveBarParams) -> np.ndarray:
     """Absolute joint angles of the points, the zero point appended in displacement mode."""
-    q = p.home + problem.dq
-    if problem.mode == meas_eq.DISPLACEMENT:
-        q = np.vstack([q, p.home + problem.zero_dq])
-    return q
+    # a (N[+1], 2) view of (2, N[+1]) contiguous columns: the kinematics reads q[..., 0] and
+    # q[..., 1] as contiguous arrays
+    return (problem._dq_cols + p.home[:, None]).T
 
 
 def _forward(x: np.ndarray, problem: FitProblem):
@@ -184,10 +196,11 @@ def _forward(x: np.ndarray, problem: FitProblem):
     key = np.asarray(x, dtype=float).tobytes()
     if problem._cache.get('key') != key:
         p, rot = problem.params(x)
+        q = _joint_angles(problem, p)
         # reach only: singularity measures are not needed on every evaluation
-        res = kin.forward(_joint_angles(problem, p), p, classify=False)
+        res = kin.forward(q, p, classify=False)
         problem._cache.clear()
-        problem._cache.update(key=key, p=p, rot=rot, c=res.values, status=res.status)
+        problem._cache.update(key=key, p=p, rot=rot, q=q, c=res.values, status=res.status)
     c = problem._cache
     return c['p'], c['rot'], c['c'], c['status']
 
@@ -195,6 +208,10 @@ def _forward(x: np.ndarray, problem: FitProblem):
 def _readings(problem: FitProblem, c: np.ndarray, rot: float) -> np.ndarray:
     n = problem.n_points
     zero = c[n] if problem.mode == meas_eq.DISPLACEMENT else None
+    if rot == 0.0:
+        # R(0) = I: the same readings without the (N, 2) @ (2, 2) product, a BLAS call whose
+        # worker threads then spin on the cores the fit needs (2-3 x slower fits under load)
+        return c[:n] - zero if zero is not None else c[:n].copy()
     return meas_eq.to_measurement_frame(c[:n], problem.mode, zero, rot)
 
 
@@ -213,45 +230,70 @@ def residuals(x: np.ndarray, problem: FitProblem) -> np.ndarray:
     """Weighted residuals (m - h(x)) / sigma, measured minus model, shape (2N,)."""
     r = problem.meas - predict(x, problem)
     if problem.sigma is not None:
-        r = r / problem.sigma
+        r /= problem.sigma
     return r.ravel()
+
+
+def _reading_jacobian(x: np.ndarray, problem: FitProblem, out: np.ndarray) -> None:
+    """Write the unweighted dh/dx into ``out``, (p, 2, N) of any strides (the layout the caller
+    needs is written directly: no copies of the (p, 2, N) array between the kinematics' result
+    and the caller's)."""
+    p, rot, c, _ = _forward(x, problem)
+    n = problem.n_points
+    jp = kin.param_jacobian(problem._cache['q'], p, c)             # (N[+1], 2, 7)
+    # parameter-major (7, 2, N[+1]): param_jacobian builds its result that way (a view back)
+    jpm = np.moveaxis(jp, (-1, -2), (0, 1))
+    tie = problem.tie                                               # (8, p), 0/1 entries
+    disp = problem.mode == meas_eq.DISPLACEMENT
+    for k in range(tie.shape[1]):
+        slots = np.flatnonzero(tie[:7, k])
+        if slots.size == 0:   # the frame rotation: no effect on the points themselves
+            out[k] = 0.0
+            continue
+        col = jpm[slots[0]]
+        for slot in slots[1:]:   # a tied pair (l1, l2) moves both links
+            col = col + jpm[slot]
+        if disp:   # the reading is relative to the zero point
+            np.subtract(col[:, :n], col[:, n:], out=out[k])
+        else:
+            out[k] = col
+    v = c[:n] - c[n] if disp else c[:n]
+    if rot != 0.0 or np.any(tie[7]):
+        # rows are read as v R (measurement.py): d(v R) = dv R, and d(v R)/dphi = v dR/dphi
+        rmat = meas_eq.rotation_matrix(rot)
+        jx = out[:, 0].copy()
+        out[:, 0] = jx * rmat[0, 0] + out[:, 1] * rmat[1, 0]
+        out[:, 1] = jx * rmat[0, 1] + out[:, 1] * rmat[1, 1]
+        if np.any(tie[7]):
+            drot = np.array([[-np.sin(rot), -np.cos(rot)], [np.cos(rot), -np.sin(rot)]])
+            out += tie[7][:, None, None] * (v @ drot).T[None]
 
 
 def model_jacobian(x: np.ndarray, problem: FitProblem) -> np.ndarray:
     """Unweighted dh/dx, shape (N, 2, p)."""
-    p, rot, c, _ = _forward(x, problem)
+    out = np.empty((problem.n_free, 2, problem.n_points))
+    _reading_jacobian(x, problem, out)
+    return out.transpose(2, 1, 0)                                   # (N, 2, p) view
+
+
+def jacobian_pm(x: np.ndarray, problem: FitProblem) -> np.ndarray:
+    """``jacobian`` parameter-major: shape (p, 2N), C-contiguous (its transpose is ``jacobian``).
+
+    The form Gauss-Newton works with: J^T J and J^T r are then contiguous BLAS products.
+    """
     n = problem.n_points
-    q = _joint_angles(problem, p)
-    jp = kin.param_jacobian(q, p, c)                                # (N[+1], 2, 7)
-    # Work parameter-major, (p, 2, N): param_jacobian builds its result that way, so the tie to
-    # the free parameters is one 2-D matmul without copies (the hot path of every fit).
-    jpm = np.moveaxis(jp, (-1, -2), (0, 1))                         # (7, 2, N[+1])
-    tie = problem.tie                                               # (8, p)
-    jt = (tie[:7].T @ jpm.reshape(7, -1)).reshape(tie.shape[1], 2, -1)
-    if problem.mode == meas_eq.DISPLACEMENT:
-        jt = jt[..., :n] - jt[..., n:]   # the reading is relative to the zero point
-        v = c[:n] - c[n]
+    out = np.empty((problem.n_free, n, 2))
+    _reading_jacobian(x, problem, out.transpose(0, 2, 1))
+    if problem.sigma is not None:
+        np.divide(out, -problem.sigma, out=out)
     else:
-        v = c[:n]
-    if rot != 0.0 or np.any(tie[7]):
-        # rows are read as v R (measurement.py): d(v R) = dv R, and d(v R)/dphi = v dR/dphi
-        rmat = meas_eq.rotation_matrix(rot)
-        jh = np.empty_like(jt)
-        jh[:, 0] = jt[:, 0] * rmat[0, 0] + jt[:, 1] * rmat[1, 0]
-        jh[:, 1] = jt[:, 0] * rmat[0, 1] + jt[:, 1] * rmat[1, 1]
-        if np.any(tie[7]):
-            drot = np.array([[-np.sin(rot), -np.cos(rot)], [np.cos(rot), -np.sin(rot)]])
-            jh += tie[7][:, None, None] * (v @ drot).T[None]
-        jt = jh
-    return jt.transpose(2, 1, 0)                                    # (N, 2, p) view
+        np.negative(out, out=out)
+    return out.reshape(problem.n_free, 2 * n)
 
 
 def jacobian(x: np.ndarray, problem: FitProblem) -> np.ndarray:
-    """Jacobian of ``residuals``, -dh/dx / sigma, shape (2N, p)."""
-    j = model_jacobian(x, problem).reshape(2 * problem.n_points, problem.n_free)
-    if problem.sigma is not None:
-        return j / -problem.sigma.reshape(-1, 1)
-    return -j
+    """Jacobian of ``residuals``, -dh/dx / sigma, shape (2N, p) (Fortran order)."""
+    return jacobian_pm(x, problem).T
 
 
 def predicted_readings(dq: np.ndarray, params: kin.FiveBarParams, mode: str,

@@ -72,25 +72,39 @@ class FitResult:
         return dict(zip(self.names, (float(v) for v in self.x), strict=True))
 
 
+# The products over the 2N rows are einsum loops, not BLAS: the threaded BLAS wakes its worker
+# threads for every call, and on a busy 2-core machine they then spin on the cores the fit needs
+# (r @ r took 7 ms against einsum's 0.06 ms for 2e5 rows at load 3, J^T r 6 ms against 0.5 ms).
+def _half_sq(r: np.ndarray) -> float:
+    """0.5 |r|^2."""
+    return 0.5 * float(np.einsum('i,i->', r, r))
+
+
 def _column_scale(jac: np.ndarray) -> np.ndarray:
-    d = np.linalg.norm(jac, axis=0)
+    d = np.sqrt(np.einsum('ij,ij->j', jac, jac))
     # a column that is identically zero (parameter without effect) keeps unit scale; the
     # identifiability check refuses such sets before any fit
     return np.where(d > 0, d, 1.0)
 
 
-def _gn_step(js: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-    """Scaled GN step and (Js^T Js)^-1 (None when singular); normal equations on scaled columns."""
-    a = js.T @ js
-    g = js.T @ r
+def _scaled_inverse(jt: np.ndarray, d: np.ndarray) -> np.ndarray | None:
+    """(Js^T Js)^-1 of the column-scaled Jacobian Js = J / d (jt = J^T, parameter-major), None
+    when singular. Computed once per Jacobian: chord steps reuse it."""
+    a = np.einsum('ij,kj->ik', jt, jt) / np.outer(d, d)
     try:
-        chol = np.linalg.cholesky(a)
-        inv = np.linalg.inv(chol)
-        a_inv = inv.T @ inv
-        return -(a_inv @ g), a_inv
+        inv = np.linalg.inv(np.linalg.cholesky(a))
     except np.linalg.LinAlgError:
-        step, *_ = np.linalg.lstsq(js, -r, rcond=None)
-        return step, None
+        return None
+    return inv.T @ inv
+
+
+def _gn_step(jt: np.ndarray, d: np.ndarray, a_inv: np.ndarray | None,
+             r: np.ndarray) -> np.ndarray:
+    """Scaled GN step dz (x moves by dz / d): normal equations, least squares when singular."""
+    if a_inv is not None:
+        return -(a_inv @ (np.einsum('ij,j->i', jt, r) / d))
+    step, *_ = np.linalg.lstsq(jt.T / d, -r, rcond=None)
+    return step
 
 
 def gauss_newton(
@@ -116,16 +130,17 @@ def gauss_newton(
     r = mf.residuals(x, problem)
     if not np.all(np.isfinite(r)):
         return _fail(problem, x, r, 'residuals are not finite at the initial point', 'gn', nfev)
-    j = mf.jacobian(x, problem)
+    jt = mf.jacobian_pm(x, problem)          # (p, 2N): J^T J and J^T r are BLAS products
     nfev, njev = nfev + 1, njev + 1
-    d = _column_scale(j)
-    cost = 0.5 * float(r @ r)
+    d = _column_scale(jt.T)
+    a_inv = _scaled_inverse(jt, d)
+    cost = _half_sq(r)
     status, message = 0, f'maximum number of iterations ({max_iter}) reached'
     n_dof = max(r.size - x.size, 1)
     it = 0
     chord = 0
     for it in range(1, max_iter + 1):  # noqa: B007 - it is reported after the loop
-        dz, a_inv = _gn_step(j / d, r)
+        dz = _gn_step(jt, d, a_inv, r)
         if not np.all(np.isfinite(dz)):
             status, message = -1, 'the Gauss-Newton step is not finite (singular Jacobian)'
             break
@@ -145,7 +160,7 @@ def gauss_newton(
             xn = x + t * dz / d
             rn = mf.residuals(xn, problem)
             nfev += 1
-            cn = 0.5 * float(rn @ rn) if np.all(np.isfinite(rn)) else np.inf
+            cn = _half_sq(rn) if np.all(np.isfinite(rn)) else np.inf
             if cn <= cost or t < 1e-6:
                 break
             t *= 0.5
@@ -162,14 +177,15 @@ def gauss_newton(
             # one by that relative change times the step, far below stat_tol standard errors.
             chord += 1
         else:
-            j = mf.jacobian(x, problem)
+            jt = mf.jacobian_pm(x, problem)
+            a_inv = _scaled_inverse(jt, d)
             njev += 1
             chord = 0
         if decrease <= ftol * cost:
             status, message = 3, 'converged: cost stalled'
             break
-    return FitResult(x, problem.names, status > 0, status, message, 'gn', it, nfev, njev, r, j,
-                     cost, x_history=history)
+    return FitResult(x, problem.names, status > 0, status, message, 'gn', it, nfev, njev, r,
+                     jt.T, cost, x_history=history)
 
 
 def _fail(problem, x, r, message, solver, nfev):
@@ -191,7 +207,7 @@ def _scipy(problem: mf.FitProblem, x0: np.ndarray, method: str, loss: str = 'lin
     j = mf.jacobian(res.x, problem)
     return FitResult(res.x, problem.names, bool(res.success), int(res.status), res.message,
                      method, int(res.nfev), int(res.nfev), int(res.njev or 0), r, j,
-                     0.5 * float(r @ r))
+                     _half_sq(r))
 
 
 def fit(
