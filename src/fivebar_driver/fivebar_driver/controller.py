@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fivebar_driver import motor
+from fivebar_driver import index_slip, motor
 from fivebar_driver.backend import MotorBackend, MotorCommand, MotorState
 from fivebar_driver.trajectory import Deceleration, Trapezoid
 from fivebar_interfaces_py import kinematics, names
@@ -73,14 +73,24 @@ class Controller:
     """Joint-space motion control of the five-bar through a backend."""
 
     def __init__(self, backend: MotorBackend, model: kinematics.FiveBarParams,
-                 limits: Limits, index_spacing: float):
+                 limits: Limits, index_spacing: float, homing_direction: float = 1.0):
+        """``homing_direction``: +1 where homing ends on the index after the switch edge in
+        the positive joint direction, -1 where it ends below it (CiA 402 methods 3, 6)."""
         self.backend = backend
         self.model = model
         self.limits = limits
         self.index_spacing = index_spacing
+        self.homing_direction = float(homing_direction)
         self.state = UNHOMED
         self.index_risk = False
         self.switch_to_index = np.zeros(2)
+        #: index_slip_policy, the record d0 (rad, None = none) and the last homing's slip
+        self.slip_policy = names.SLIP_CORRECT
+        self.switch_record: np.ndarray | None = None
+        self.slip = index_slip.no_slip()
+        #: rad added to home_position while the last homing's slip is corrected
+        self.home_shift = np.zeros(2)
+        self.slip_refused = False     # the last homing was refused for an index slip
         self._traj: Trapezoid | Deceleration | None = None
         self._t = 0.0
         self.plan: Plan | None = None
@@ -96,10 +106,15 @@ class Controller:
     def step(self) -> float:
         return self.backend.step
 
+    @property
+    def home(self) -> np.ndarray:
+        """Believed joint angles at the zero index: home_position + the slip correction."""
+        return self.model.home + self.home_shift
+
     def believed(self, reading: MotorState | None = None) -> np.ndarray:
-        """Believed joint angles, rad: home_position + counts * 2 pi / cpr."""
+        """Believed joint angles, rad: home + counts * 2 pi / cpr."""
         r = reading or self.reading
-        return self.model.home + r.counts.astype(float) * self.step
+        return self.home + r.counts.astype(float) * self.step
 
     @property
     def velocity(self) -> np.ndarray:
@@ -157,7 +172,7 @@ class Controller:
         reason = self.busy_reason() or self.check_joint_target(q)
         if reason:
             return reason
-        counts = np.round((np.asarray(q, dtype=float) - self.model.home) / self.step)
+        counts = np.round((np.asarray(q, dtype=float) - self.home) / self.step)
         self._target_counts = counts.astype(np.int64)
         start = self.reading.counts.astype(float) * self.step
         self._traj = Trapezoid(start, counts * self.step, self.limits.max_velocity,
@@ -184,7 +199,7 @@ class Controller:
         if self.state == MOVING:
             return 'moving: wait until idle or call ~/stop'
         self.backend.write(MotorCommand(home=True))
-        self.state = HOMING
+        self.state, self.slip_refused = HOMING, False
         return None
 
     def reset_fault(self) -> tuple[bool, str]:
@@ -246,7 +261,7 @@ class Controller:
     def plan_believed(self) -> np.ndarray:
         """Believed joint angles (K, 2) of the plan's samples, as the encoder reads them."""
         assert self.plan is not None   # called for a cycle that applied a plan
-        return self.model.home + np.round(self.plan.position / self.step) * self.step
+        return self.home + np.round(self.plan.position / self.step) * self.step
 
     def update(self, period: float) -> list:
         """One control cycle of ``period`` simulated seconds; returns events.
@@ -295,15 +310,76 @@ class Controller:
         text = ', '.join(f'{n} switch-to-index {_deg(x)}'
                          for n, x in zip(JOINT_NAMES, d, strict=True)) \
             if np.all(np.isfinite(d)) else 'switch-to-index not measured by the drives'
+        warning = ''
         if self.index_risk:
             which = ', '.join(n for n, r in zip(JOINT_NAMES, risky, strict=True) if r)
             risk = (f'index-slip risk on {which}: the switch triggers within index_margin '
                     f'{_deg(self.limits.index_margin)} of an index pulse, homing may land one '
                     f'index ({_deg(self.index_spacing)}) off; move the switch')
             if self.limits.refuse_index_risk:
+                self.slip, self.home_shift = index_slip.no_slip(), np.zeros(2)
                 self.state = UNHOMED
                 return HomingResult(False, f'{risk} ({text})')
-            self.state = IDLE
-            return HomingResult(True, f'homed: {text}; WARNING {risk}')
+            warning = f'; WARNING {risk}'
+        refusal = self._compare_with_record()
+        self.slip_refused = refusal is not None
+        if refusal:
+            self.state = UNHOMED
+            return HomingResult(False, f'{refusal} ({text})')
         self.state = IDLE
-        return HomingResult(True, f'homed: {text}')
+        return HomingResult(True, f'homed: {text}{self.slip_text()}{warning}')
+
+    def _compare_with_record(self) -> str | None:
+        """Slip of the last homing against the record, applied by the policy; a refusal or
+        None. 'correct' shifts the believed home so that the joint angles stay true."""
+        self.slip = index_slip.index_slip(self.switch_record, self.switch_to_index,
+                                          self.index_spacing)
+        self.home_shift = np.zeros(2)
+        if not self.slip.any:
+            return None
+        what = index_slip.describe(self.slip, JOINT_NAMES, self.index_spacing)
+        if self.slip_policy == names.SLIP_REFUSE:
+            return (f'index slip: {what}; homing refused (index_slip_policy refuse): home '
+                    'again, or recalibrate')
+        self.home_shift = self.slip.shift(self.index_spacing, self.homing_direction)
+        return None
+
+    def slip_text(self) -> str:
+        """Clause of the homing answer on the record check ('' without a record)."""
+        if self.switch_record is None:
+            return ''
+        if not np.all(self.slip.checked):
+            return '; no index-slip check: the drives do not report the switch-to-index distance'
+        drift = ', '.join(f'{n} {_deg(x)}' for n, x in zip(JOINT_NAMES, self.slip.drift,
+                                                           strict=True))
+        if not self.slip.any:
+            return f'; no index slip (switch drift {drift})'
+        shift = ', '.join(f'{n} {np.degrees(x):+.3f} deg'
+                          for n, x in zip(JOINT_NAMES, self.home_shift, strict=True))
+        return (f'; index slip corrected: '
+                f'{index_slip.describe(self.slip, JOINT_NAMES, self.index_spacing)}, believed '
+                f'home shifted by {shift} (switch drift {drift})')
+
+    def set_switch_record(self, d0: np.ndarray | None) -> str | None:
+        """A new calibration record (or none): compare the present homing with it again.
+
+        Returns what changed for the log, or None. Under 'refuse' a slip against the new
+        record makes the robot unhomed (motion refused until a homing without slip).
+        """
+        self.switch_record = None if d0 is None or np.size(d0) == 0 else \
+            np.asarray(d0, dtype=float).copy()
+        if not (self.state == IDLE or (self.slip_refused and self.reading.homed)):
+            self.slip, self.home_shift = index_slip.no_slip(), np.zeros(2)
+            return None
+        before = self.home_shift.copy()
+        refusal = self._compare_with_record()
+        if refusal:
+            self.state = UNHOMED
+            return f'{refusal}: against the new calibration record'
+        if self.slip_refused:
+            # refused for a slip the new record does not have: the zero index is good
+            self.slip_refused, self.state = False, IDLE
+            return f'homed: no index slip against the new calibration record{self.slip_text()}'
+        if not np.array_equal(before, self.home_shift):
+            return f'believed home shift now {self.home_shift.tolist()} rad{self.slip_text()}'
+        return None

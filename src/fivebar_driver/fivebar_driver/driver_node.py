@@ -27,7 +27,7 @@ from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fivebar_driver import hardware, params
+from fivebar_driver import calibration_record, calibration_wiring, hardware, params
 from fivebar_driver.backend import BackendConfig
 from fivebar_driver.controller import (
     HOMING,
@@ -49,7 +49,7 @@ from fivebar_interfaces_py.parameters import (
 SUMMARY = ('fivebar_driver: five-bar robot driver (incremental encoders, 64-index homing, '
            'trapezoidal moves) over a motor backend.\nTopics: joint_states, corrected_pose, '
            '~/status (pub; sim/ground_truth with a simulated backend); joint_command, target_pose '
-           '(sub). Services: ~/home, ~/stop, ~/reset_fault.')
+           '(sub). Services: ~/home, ~/stop, ~/reset_fault, ~/confirm_calibration.')
 LOOP_DIAGNOSTICS_PERIOD = 1.0  # s
 LIMIT_PARAMS = (names.P_MAX_VELOCITY, names.P_MAX_ACCELERATION, names.P_JOINT_LOWER,
                 names.P_JOINT_UPPER, names.P_SINGULARITY_MARGIN, names.P_INDEX_MARGIN,
@@ -69,22 +69,26 @@ class DriverNode(Node):
         declare_parameters(self, (hardware.backend_param(hardware.MOTOR_BACKENDS),
                                   *params.DRIVER_PARAMS))
         self.bounds = params.GeometryBounds(
-            tuple(self._value(names.P_NOMINAL_HOME)),
-            tuple(self._value(names.P_NOMINAL_LENGTHS)),
-            self._value(names.P_HOME_BOUND), self._value(names.P_LENGTH_BOUND))
+            tuple(self.value(names.P_NOMINAL_HOME)),
+            tuple(self.value(names.P_NOMINAL_LENGTHS)),
+            self.value(names.P_HOME_BOUND), self.value(names.P_LENGTH_BOUND))
+        self.index_period = 2.0 * math.pi / max(1, self.value(names.P_INDEX_PER_REV))
         nominal = {names.P_HOME_POSITION: self.bounds.nominal_home,
                    names.P_LINK_LENGTHS: self.bounds.nominal_lengths,
-                   names.P_LINK_LENGTHS_EXTENDED: []}
-        reason = params.check_geometry(self._geometry_values(), self.bounds)
+                   names.P_LINK_LENGTHS_EXTENDED: [], **calibration_record.NO_RECORD}
+        reason = params.check_geometry(self._geometry_values(), self.bounds) or \
+            params.check_calibration_write({n: self.value(n) for n in params.RECORD},
+                                           self.value(names.P_ROBOT_ID), self.index_period)
         if reason:
             # values given at start are checked as strictly as later writes
             self.get_logger().error(f'start values refused ({reason}); using nominal values')
-            self._set_geometry(nominal)
+            self._set_values(nominal)
         self.calibration_status = self._load_calibration_file(nominal)
         self.hardware = self._start_hardware()
         self.backend = self.hardware.motors
         self.controller = Controller(self.backend, self._model(), self._limits(),
-                                     2.0 * math.pi / self._value(names.P_INDEX_PER_REV))
+                                     self.index_period, self.hardware.homing_direction)
+        self.calibration = calibration_wiring.CalibrationWiring(self)
 
         self.last_command = 'none'
         self.accepted = self.refused = 0
@@ -101,41 +105,41 @@ class DriverNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._create_endpoints()
         self.timer: Timer | None = None
-        self._rate = self._value(names.P_PUBLISH_RATE)
-        self._time_scale = self._value(names.P_TIME_SCALE)
+        self._rate = self.value(names.P_PUBLISH_RATE)
+        self._time_scale = self.value(names.P_TIME_SCALE)
         self._cycles = 0
         self._last_stamp = None
         self._diag_mark = (time.monotonic(), 0)
         self._start_timer()
         self.diag_timer: Timer | None = self.create_timer(LOOP_DIAGNOSTICS_PERIOD,
                                                           self._publish_loop_diagnostics)
-        self._publish_status()
+        self.publish_status()
         self.get_logger().info(
             f'ready: {self.hardware.label}, publish_rate {self._rate:g} Hz, time_scale '
             f'{self._time_scale:g}; calibration_file: {self.calibration_status}; '
             'call ~/home before moving')
 
-    def _value(self, name: str) -> Any:
+    def value(self, name: str) -> Any:
         return parameter_value(self, name)
 
     def _start_hardware(self) -> hardware.MotorHardware:
         """Build, configure and activate the motor backend the ``backend`` parameter names."""
-        cpr = self._value(names.P_COUNTS_PER_REV)
-        n_index = self._value(names.P_INDEX_PER_REV)
+        cpr = self.value(names.P_COUNTS_PER_REV)
+        n_index = self.value(names.P_INDEX_PER_REV)
         if cpr < 1 or n_index < 1 or cpr % n_index:
             raise StartupError('counts_per_revolution must be a positive multiple of '
                                'index_pulses_per_revolution')
         try:
-            kind = hardware.backend_kind(hardware.MOTOR_BACKENDS, self._value(names.P_BACKEND))
+            kind = hardware.backend_kind(hardware.MOTOR_BACKENDS, self.value(names.P_BACKEND))
             declare_parameters(self, kind.params)
-            hw = kind.create(self._value)
+            hw = kind.create(self.value)
         except hardware.BackendError as exc:
             raise StartupError(str(exc)) from None
         try:
             hw.motors.configure(BackendConfig(
                 counts_per_revolution=cpr, index_per_revolution=n_index,
-                homing_velocity=self._value(names.P_HOMING_VELOCITY),
-                homing_acceleration=self._value(names.P_MAX_ACCELERATION)))
+                homing_velocity=self.value(names.P_HOMING_VELOCITY),
+                homing_acceleration=self.value(names.P_MAX_ACCELERATION)))
             hw.motors.activate()
         except hardware.BackendError as exc:
             hw.close()
@@ -182,17 +186,17 @@ class DriverNode(Node):
             if timer is not None:
                 self.destroy_timer(timer)
         self.timer = self.diag_timer = None
+        self.calibration.close()
         self._finish_home(HomingResult(False, f'homing aborted: driver stopping ({reason})'),
                           log=False)
         self.get_logger().info(f'{reason}: robot stopped ({done}), motors deactivated')
 
     # -- parameters ------------------------------------------------------------------------
     def _geometry_values(self) -> dict:
-        return {n: self._value(n) for n in params.GEOMETRY}
+        return {n: self.value(n) for n in params.GEOMETRY}
 
-    def _set_geometry(self, values: dict) -> None:
-        self.set_parameters_atomically([Parameter(n, Parameter.Type.DOUBLE_ARRAY, list(v))
-                                        for n, v in values.items()])
+    def _set_values(self, values: dict) -> None:
+        self.set_parameters_atomically(calibration_wiring.parameters(values))
 
     def _model(self) -> kinematics.FiveBarParams:
         g = self._geometry_values()
@@ -201,29 +205,30 @@ class DriverNode(Node):
 
     def _limits(self) -> Limits:
         return Limits(
-            lower=np.array(self._value(names.P_JOINT_LOWER)),
-            upper=np.array(self._value(names.P_JOINT_UPPER)),
-            max_velocity=self._value(names.P_MAX_VELOCITY),
-            max_acceleration=self._value(names.P_MAX_ACCELERATION),
-            singularity_margin=self._value(names.P_SINGULARITY_MARGIN),
-            index_margin=self._value(names.P_INDEX_MARGIN),
-            refuse_index_risk=self._value(names.P_REFUSE_INDEX_RISK))
+            lower=np.array(self.value(names.P_JOINT_LOWER)),
+            upper=np.array(self.value(names.P_JOINT_UPPER)),
+            max_velocity=self.value(names.P_MAX_VELOCITY),
+            max_acceleration=self.value(names.P_MAX_ACCELERATION),
+            singularity_margin=self.value(names.P_SINGULARITY_MARGIN),
+            index_margin=self.value(names.P_INDEX_MARGIN),
+            refuse_index_risk=self.value(names.P_REFUSE_INDEX_RISK))
 
     def _load_calibration_file(self, nominal: dict) -> str:
         """Adopt the calibration file whole, or keep the start values and say why."""
-        path = self._value(names.P_CALIBRATION_FILE)
+        path = self.value(names.P_CALIBRATION_FILE)
         if not path:
             return 'none'
         try:
             found = params.load_calibration_file(
                 path, params.section_names(self.get_name(), self.get_namespace()), self.bounds,
-                self._geometry_values())
+                self._geometry_values(), self.value(names.P_ROBOT_ID), self.index_period)
         except params.CalibrationFileError as exc:
             self.get_logger().error(f'calibration file not adopted: {exc}; running on '
                                     'nominal values')
-            self._set_geometry(nominal)
+            self._set_values(nominal)
             return f'error: {exc}; running on nominal values'
-        self._set_geometry(found)
+        # a file is permanent and whole: what it does not record is not recorded
+        self._set_values({**calibration_record.NO_RECORD, **found})
         self.get_logger().info(f'calibration file {path} adopted: {", ".join(found)}')
         return f'loaded {path}: {", ".join(found)}'
 
@@ -233,10 +238,12 @@ class DriverNode(Node):
         changes = {p.name: p.value for p in parameters}
         state = self.controller.state
         busy = self.controller.busy_reason() if state in (HOMING, MOVING) else None
-        current = {n: self._value(n) for n in (*params.GEOMETRY, names.P_JOINT_LOWER,
+        current = {n: self.value(n) for n in (*params.GEOMETRY, names.P_JOINT_LOWER,
                                                names.P_JOINT_UPPER)}
+        c = self.controller
         reason = params.check_driver_write(changes, current, self.bounds, busy,
-                                           self.controller.reading.counts * self.controller.step)
+                                           c.reading.counts * c.step + c.home_shift,
+                                           self.value(names.P_ROBOT_ID), self.index_period)
         adopt = self.hardware.adopt_home
         if reason is None and names.P_HOME_POSITION in changes and adopt is not None:
             # the one side effect, last: the drives' home offset (write_home_offset); a drive
@@ -257,11 +264,12 @@ class DriverNode(Node):
                 'adopted ' + ', '.join(f'{n} = {g[n]}' for n in params.GEOMETRY if n in changed))
         if changed & set(LIMIT_PARAMS):
             self.controller.limits = self._limits()
-        self._time_scale = self._value(names.P_TIME_SCALE)
+        self.calibration.after_set(parameters)
+        self._time_scale = self.value(names.P_TIME_SCALE)
         if names.P_PUBLISH_RATE in changed:
-            self._rate = self._value(names.P_PUBLISH_RATE)
+            self._rate = self.value(names.P_PUBLISH_RATE)
             self._start_timer()
-        self._publish_status()
+        self.publish_status()
 
     # -- control loop ----------------------------------------------------------------------
     def _start_timer(self) -> None:
@@ -309,10 +317,10 @@ class DriverNode(Node):
                 self.get_logger().error(f'drive fault: {result}; motion refused until '
                                         '~/reset_fault')
         if events:
-            self._publish_status()
+            self.publish_status()
 
     # -- commands --------------------------------------------------------------------------
-    def _record(self, what: str, reason: str | None, accepted_text: str = '') -> None:
+    def record_command(self, what: str, reason: str | None, accepted_text: str = '') -> None:
         if reason:
             self.refused += 1
             self.last_command = f'refused: {what}: {reason}'
@@ -320,31 +328,31 @@ class DriverNode(Node):
         else:
             self.accepted += 1
             self.last_command = f'accepted: {what}{accepted_text}'
-        self._publish_status()
+        self.publish_status()
 
     def _on_joint_command(self, msg: JointState) -> None:
         try:
             q = conversions.joint_positions(msg)
         except ValueError as exc:
-            self._record(names.JOINT_COMMAND, str(exc))
+            self.record_command(names.JOINT_COMMAND, str(exc))
             return
         reason = self.controller.move_joints(q)
-        self._record(names.JOINT_COMMAND, reason,
+        self.record_command(names.JOINT_COMMAND, reason,
                      f' to ({q[0]:.6f}, {q[1]:.6f}) rad')
 
     def _on_target_pose(self, msg: PoseStamped) -> None:
         try:
             xy = conversions.pose_xy(msg, names.BASE_FRAME)
         except ValueError as exc:
-            self._record(names.TARGET_POSE, str(exc))
+            self.record_command(names.TARGET_POSE, str(exc))
             return
         reason = self.controller.move_pose(xy)
-        self._record(names.TARGET_POSE, reason, f' to ({xy[0]:.6f}, {xy[1]:.6f}) m')
+        self.record_command(names.TARGET_POSE, reason, f' to ({xy[0]:.6f}, {xy[1]:.6f}) m')
 
     async def _on_home(self, request: Trigger.Request,
                        response: Trigger.Response) -> Trigger.Response:
         reason = self.controller.start_homing()
-        self._record('home', reason)
+        self.record_command('home', reason)
         if reason:
             response.success, response.message = False, reason
             return response
@@ -362,6 +370,9 @@ class DriverNode(Node):
             self.get_logger().error(result.message)
         if result.success and log and self.controller.index_risk:
             self.get_logger().warning('homed with an index-slip risk (refuse_index_risk false)')
+        if result.success and log and self.controller.slip.any:
+            self.get_logger().warning('homed on another index than the calibration record: '
+                                      'believed home shifted (index_slip_policy correct)')
         waiters, self._home_waiters = self._home_waiters, []
         for w in waiters:
             w.set_result(result)
@@ -371,7 +382,7 @@ class DriverNode(Node):
         response.success, response.message = self.controller.reset_fault()
         if response.success:
             self.get_logger().info(f'reset_fault: {response.message}')
-        self._record('reset_fault', None if response.success else response.message,
+        self.record_command('reset_fault', None if response.success else response.message,
                      f': {response.message}')
         return response
 
@@ -383,7 +394,7 @@ class DriverNode(Node):
             self._finish_home(HomingResult(False, 'homing aborted by ~/stop: not homed'))
         self.accepted += 1
         self.last_command = f'accepted: stop: {response.message}'
-        self._publish_status()
+        self.publish_status()
         return response
 
     # -- status ----------------------------------------------------------------------------
@@ -413,7 +424,7 @@ class DriverNode(Node):
             'fivebar')]
         self.pub_diag.publish(msg)
 
-    def _publish_status(self) -> None:
+    def publish_status(self) -> None:
         c = self.controller
         g = self._geometry_values()
         values = {
@@ -429,15 +440,19 @@ class DriverNode(Node):
             names.DRIVER_KEY_LINK_LENGTHS_EXTENDED:
                 [float(x) for x in g[names.P_LINK_LENGTHS_EXTENDED]],
             names.DRIVER_KEY_CALIBRATION_FILE: self.calibration_status,
-            names.DRIVER_KEY_BACKEND: self._value(names.P_BACKEND),
+            names.DRIVER_KEY_BACKEND: self.value(names.P_BACKEND),
             names.DRIVER_KEY_FAULT: c.reading.fault,
             **self.hardware.status,
+            **self.calibration.status_values(),
         }
         level, message = DiagnosticStatus.OK, c.state
         if c.state == UNHOMED:
             level, message = DiagnosticStatus.WARN, 'not homed: call ~/home'
         if c.index_risk:
             level, message = DiagnosticStatus.WARN, f'{c.state}; index-slip risk'
+        if c.slip.any:
+            level, message = DiagnosticStatus.WARN, f'{c.state}; index slip ' + (
+                'refused' if c.slip_refused else 'corrected')
         if self.calibration_status.startswith('error'):
             level, message = DiagnosticStatus.ERROR, f'{message}; calibration file not adopted'
         if c.reading.fault:

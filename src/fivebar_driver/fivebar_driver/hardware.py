@@ -37,6 +37,9 @@ class MotorHardware:
     #: Told each home_position the driver is about to adopt (rad); BackendError (one line):
     #: refused, the hardware unchanged. None: the hardware does not care.
     adopt_home: Callable[[Sequence[float]], None] | None = None
+    #: +1: homing ends on the index after the switch edge in the positive joint direction;
+    #: -1: below it (CiA 402 methods 3, 6). The sign of an index-slip correction.
+    homing_direction: float = 1.0
 
     def close(self) -> None:
         """Release what the hardware holds (after ``deactivate``): buses, threads."""
@@ -87,14 +90,18 @@ def _sim_motors(read: ParameterReader) -> MotorHardware:
 
 def _sim_sensor(read: ParameterReader) -> SensorHardware:
     name = read(names.P_SIM_PROFILE)
-    rotation = _profile(name).frame_rotation if name else 0.0
-    sensor = SimulatedInterferometer(rotation, _seed(read(names.P_SEED)))
+    profile = _profile(name) if name else None
+    rotation = profile.frame_rotation if profile else 0.0
+    # the beams see the rig's frame rotation and the profile's sensor-side unmodelled errors
+    sensor = SimulatedInterferometer(rotation, _seed(read(names.P_SEED)),
+                                     errors=profile.unmodelled.sensor if profile else None)
     return SensorHardware(sensor, sensor, f'simulated, profile rotation {rotation:g} rad')
 
 
 def _cia402_motors(read: ParameterReader) -> MotorHardware:
     # canopen is imported only by the nodes that run this backend
     from fivebar_driver import cia402, sim_cia402
+    from fivebar_driver.cia402_protocol import HOMING_METHODS
     s = cia402.settings_from(
         read(names.P_CAN_INTERFACE), read(names.P_CAN_CHANNEL), read(names.P_NODE_IDS),
         cia402.find_eds(read(names.P_EDS_FILE)), read(names.P_HOMING_METHOD),
@@ -110,11 +117,12 @@ def _cia402_motors(read: ParameterReader) -> MotorHardware:
                                     + (', home offset written' if s.write_home_offset else '')}
     label = f'CiA 402 drives on {s.bus_text} ({status[names.DRIVER_KEY_CAN]})'
     motors = cia402.Cia402Backend(s)
+    direction = float(HOMING_METHODS[s.homing_method].side)
     # the home_position adopted at start (calibration_file, start values or nominal)
     motors.home_position = tuple(float(a) for a in read(names.P_HOME_POSITION))
     adopt = motors.adopt_home if s.write_home_offset else None
     if not virtual:
-        return MotorHardware(motors, None, status, label, [motors.close], adopt)
+        return MotorHardware(motors, None, status, label, [motors.close], adopt, direction)
     profile = _profile(read(names.P_SIM_PROFILE))
     rig = sim_cia402.SimulatedCia402Rig(
         profile, s.channel, s.node_ids, s.eds, read(names.P_COUNTS_PER_REV),
@@ -122,7 +130,7 @@ def _cia402_motors(read: ParameterReader) -> MotorHardware:
     status[names.DRIVER_KEY_SIM_PROFILE] = profile.name
     return MotorHardware(motors, rig.simulation, status,
                          f'{label}, simulated drives, profile {profile.name}',
-                         [motors.close, rig.close], adopt)
+                         [motors.close, rig.close], adopt, direction)
 
 
 MOTOR_BACKENDS: dict[str, BackendKind[MotorHardware]] = {

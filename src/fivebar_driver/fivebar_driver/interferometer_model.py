@@ -9,6 +9,10 @@ interferometer keeps: where it was zeroed, a zero epoch, and whether it lost its
   mirrors (its power-on reference); ``zeroed`` is false until then.
 * A beam interruption loses the count: no valid reading until the next ``zero``, even after the
   beam is restored (an interferometer cannot know how far the mirror moved in the dark).
+* Errors outside the fit's model (``plant_errors.SensorErrors``, from the sim profile's
+  ``unmodelled``, off by default): each beam's cosine error (its reading times cos of its own
+  angle to the axis of travel, unlike ``rotation``, which turns both beams as a frame) and a
+  drift of each reading since the last zero (m/s, in the time of the readings' stamps).
 
 ``SimulatedInterferometer`` is the simulation as a ``sensor.SensorBackend``: the model fed with
 the plant's ground truth, which the node subscribes to (``sim/ground_truth``) only for a backend
@@ -24,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from fivebar_driver.plant_errors import SensorErrors
 from fivebar_driver.sensor import ERROR, OK, WARN, ParameterReader, Reading, SensorStatus
 from fivebar_interfaces_py import measurement, names
 
@@ -60,11 +65,14 @@ def quantise(values: np.ndarray, resolution: float) -> np.ndarray:
 class InterferometerModel:
     """Readings of base-frame end points under a configuration, with zeroing and beam faults."""
 
-    def __init__(self, config: InterferometerConfig, seed: int | None = None):
+    def __init__(self, config: InterferometerConfig, seed: int | None = None,
+                 errors: SensorErrors | None = None):
         reason = config.validate()
         if reason:
             raise ValueError(reason)
         self.config = config
+        self.errors = errors or SensorErrors()
+        self.zero_time = 0.0          # s, when it was zeroed (the drift counts from there)
         self._rng = np.random.default_rng(seed)
         self.zero_point: np.ndarray | None = None
         self.zeroed = False
@@ -83,9 +91,11 @@ class InterferometerModel:
         """Whether readings can be trusted now."""
         return not (self.beam_blocked or self.count_lost)
 
-    def zero(self, point: np.ndarray) -> None:
-        """Zero the beams with the end point at ``point`` (base frame, m); clears a lost count."""
+    def zero(self, point: np.ndarray, t: float = 0.0) -> None:
+        """Zero the beams with the end point at ``point`` (base frame, m) at time ``t`` (s);
+        clears a lost count."""
         self.zero_point = np.array(point, dtype=float)
+        self.zero_time = float(t)
         self.zeroed = True
         self.zero_epoch += 1
         self.beam_blocked = False
@@ -100,10 +110,11 @@ class InterferometerModel:
         if blocked:
             self.count_lost = True
 
-    def observe(self, point: np.ndarray) -> None:
+    def observe(self, point: np.ndarray, t: float = 0.0) -> None:
         """A displacement interferometer takes its power-on reference from the first point."""
         if self.zero_point is None:
             self.zero_point = np.array(point, dtype=float)
+            self.zero_time = float(t)
 
     def ideal(self, points: np.ndarray) -> np.ndarray:
         """Noise-free, unquantised readings (..., 2) of base-frame points (..., 2)."""
@@ -111,11 +122,14 @@ class InterferometerModel:
         return measurement.to_measurement_frame(points, self.config.mode, zero,
                                                 self.config.rotation)
 
-    def read(self, points: np.ndarray) -> np.ndarray | None:
-        """Readings (..., 2) with noise and quantisation, or None while the count is lost."""
+    def read(self, points: np.ndarray, t: float | None = None) -> np.ndarray | None:
+        """Readings (..., 2) with noise and quantisation, or None while the count is lost;
+        ``t`` (s, the clock of ``zero``) the time of the reading, for the drift."""
         if not self.valid:
             return None
         m = self.ideal(points)
+        if self.errors.active:
+            m = self.errors.apply(m, 0.0 if t is None else t - self.zero_time)
         noise = self._rng.standard_normal(m.shape) * np.asarray(self.config.noise_sigma)
         return quantise(m + noise, self.config.resolution)
 
@@ -128,16 +142,18 @@ class SimulatedInterferometer:
     """The simulated two-beam interferometer as a sensor backend, measuring the ground truth.
 
     ``frame_rotation`` (rad): the rig's (the sim profile's), added to ``beam_misalignment``.
-    ``clock``: wall seconds, for the freshness of the ground truth.
+    ``clock``: wall seconds, for the freshness of the ground truth. ``errors``: the profile's
+    sensor-side errors (drift in the time of the ground truth's stamps).
     """
 
     source = f'ground truth on {names.SIM_GROUND_TRUTH}'
 
     def __init__(self, frame_rotation: float = 0.0, seed: int | None = None,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic,
+                 errors: SensorErrors | None = None):
         self.frame_rotation = float(frame_rotation)
         self.model = InterferometerModel(InterferometerConfig(rotation=self.frame_rotation),
-                                         seed)
+                                         seed, errors)
         self.truth: np.ndarray | None = None
         self.truth_stamp: Any = None
         self._truth_ns: int | None = None
@@ -150,7 +166,7 @@ class SimulatedInterferometer:
         was_fresh = self.fresh
         self.truth, self.truth_stamp, self._truth_ns = xy, stamp, int(stamp_ns)
         self._seen = self._clock()
-        self.model.observe(xy)
+        self.model.observe(xy, self._truth_ns * 1e-9)
         return not was_fresh
 
     def interrupt(self) -> None:
@@ -180,13 +196,17 @@ class SimulatedInterferometer:
         truth = self.truth
         if truth is None or not self.fresh:
             return None
-        xy = self.model.read(truth)
+        xy = self.model.read(truth, self._stamp_s())
         # stamped when the measured position was true, not when it is sent
         return None if xy is None else Reading(xy, self.truth_stamp)
 
     def zero(self) -> None:
         if self.truth is not None:
-            self.model.zero(self.truth)
+            self.model.zero(self.truth, self._stamp_s())
+
+    def _stamp_s(self) -> float:
+        """Time of the latest ground truth, s (its stamp)."""
+        return 0.0 if self._truth_ns is None else self._truth_ns * 1e-9
 
     def status(self) -> SensorStatus:
         m = self.model

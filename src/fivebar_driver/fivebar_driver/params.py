@@ -15,7 +15,11 @@ The calibration file (``calibration_file``) is a parameters YAML in ``--params-f
         home_position: [0.7, 2.44]           # rad
         link_lengths: [0.02497, 0.07003, 0.09997]   # m (e, l1, l2)
         link_lengths_extended: []            # m (e, l11, l12, l21, l22), optional
+        calibration_id: ...                  # optional record (RECORD): id, date, robot,
+        calibration_robot_id: robot1         #   switch-to-index d0 (rad), calibrated_region (m)
 
+A file whose ``calibration_robot_id`` names another robot than the driver's non-empty
+``robot_id`` is refused whole, like any other bad file.
 ``load_calibration_file`` checks all of it before anything is adopted: the file is loaded whole
 or not at all. A file that carries the ``names.CALIBRATION_FILE_COMPLETE`` line (every file the
 calibration writes) must also end with ``names.CALIBRATION_FILE_END``: one cut short is refused
@@ -24,6 +28,7 @@ even where what is left still parses (``home_position`` without ``link_lengths``
 
 from __future__ import annotations
 
+import datetime
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -42,6 +47,44 @@ __all__ = ['ParamSpec', 'usage']   # re-exported: the nodes' -h
 _HOME = tuple(kinematics.NOMINAL.home.tolist())
 _LENGTHS = tuple(kinematics.NOMINAL.link_lengths.tolist())
 GEOMETRY = (names.P_HOME_POSITION, names.P_LINK_LENGTHS, names.P_LINK_LENGTHS_EXTENDED)
+#: The calibration record written with the geometry (and held by a calibration file).
+RECORD = (names.P_CALIBRATION_ID, names.P_CALIBRATION_DATE, names.P_CALIBRATION_ROBOT_ID,
+          names.P_CALIBRATION_SWITCH_TO_INDEX, names.P_CALIBRATED_REGION)
+#: What a leased set holds: every one of them is put back when the lease expires.
+LEASED = (*GEOMETRY, *RECORD, names.P_CALIBRATION_LEASE)
+#: Writes that move the believed joint angles: refused while moving or homing.
+BELIEF = (*GEOMETRY, names.P_CALIBRATION_SWITCH_TO_INDEX)
+#: Index period of the default encoder (64 index pulses per revolution), rad.
+DEFAULT_INDEX_PERIOD = 2.0 * math.pi / 64
+#: Longest accepted lease, s (a day: longer is no lease but a forgotten adoption).
+MAX_LEASE = 86400.0
+
+#: Identity, record and lease of the calibration the driver runs on (issue 10).
+CALIBRATION_PARAMS = (
+    ParamSpec(names.P_ROBOT_ID, '',
+              'which robot this driver drives; a calibration made on another one is refused '
+              "('' = no check)", read_only=True),
+    ParamSpec(names.P_INDEX_SLIP_POLICY, names.SLIP_CORRECT,
+              'a homing that landed on another index than the calibration record: correct '
+              '(shift the believed home by the whole index periods) or refuse (homing fails)',
+              choices=names.SLIP_POLICIES),
+    ParamSpec(names.P_CALIBRATION_ID, '',
+              "id of the calibration the geometry comes from ('manual' after a write without "
+              "one, '' = none)"),
+    ParamSpec(names.P_CALIBRATION_DATE, '', 'when that calibration was made, ISO 8601 UTC'),
+    ParamSpec(names.P_CALIBRATION_ROBOT_ID, '', 'the robot that calibration was made on'),
+    ParamSpec(names.P_CALIBRATION_SWITCH_TO_INDEX, [],
+              'switch-to-index distance d0 per motor at the homing the calibration was made '
+              'on, to the index home_position refers to; empty = no record, no slip check',
+              'rad', length=(0, 2)),
+    ParamSpec(names.P_CALIBRATED_REGION, [],
+              'end-point box the calibration measured (x_min, x_max, y_min, y_max) in '
+              'fivebar_base; empty = unknown', 'm', length=(0, 4)),
+    ParamSpec(names.P_CALIBRATION_LEASE, 0.0,
+              'in a set that changes the geometry: revert the whole set unless '
+              '~/confirm_calibration comes within this time; 0 = permanent', 's',
+              (0.0, MAX_LEASE)),
+)
 
 DRIVER_PARAMS = (
     ParamSpec(names.P_HOME_POSITION, list(_HOME),
@@ -92,6 +135,7 @@ DRIVER_PARAMS = (
               (0.0, 0.05)),
     ParamSpec(names.P_REFUSE_INDEX_RISK, True,
               'refuse homing on an index-slip risk (true) or home and warn (false)'),
+    *CALIBRATION_PARAMS,
 )
 
 #: Parameters of the simulated motors (backend 'sim'), declared only for that backend.
@@ -274,16 +318,22 @@ def check_geometry(values: Mapping[str, Any], bounds: GeometryBounds,
 
 def check_driver_write(changes: Mapping[str, Any], current: Mapping[str, Any],
                        bounds: GeometryBounds, busy: str | None = None,
-                       joint_counts_angle: np.ndarray | None = None) -> str | None:
+                       joint_counts_angle: np.ndarray | None = None, robot_id: str = '',
+                       index_period: float = DEFAULT_INDEX_PERIOD) -> str | None:
     """Reason to refuse a batch of driver parameter writes (name -> new value), or None.
 
     ``current`` holds the present values of the geometry and joint-limit parameters; ``busy``
-    says why geometry cannot change now (moving, homing), if so.
+    says why geometry (or the switch record) cannot change now (moving, homing), if so.
     """
+    # the geometry a set writes (the record a geometry write clears goes without saying)
+    belief = [n for n in changes if n in GEOMETRY] or [n for n in changes if n in BELIEF]
+    if belief and busy:
+        return f'cannot change {", ".join(belief)} now: {busy}'
+    reason = check_calibration_write(changes, robot_id, index_period)
+    if reason:
+        return reason
     geometry = [n for n in changes if n in GEOMETRY]
     if geometry:
-        if busy:
-            return f'cannot change {", ".join(geometry)} now: {busy}'
         merged = {n: changes.get(n, current[n]) for n in GEOMETRY}
         reason = check_geometry(merged, bounds, joint_counts_angle)
         if reason:
@@ -301,6 +351,67 @@ def check_driver_write(changes: Mapping[str, Any], current: Mapping[str, Any],
         if np.any(lo >= hi):
             return 'joint_lower_limits must be below joint_upper_limits'
     return None
+
+
+def check_switch_record(value: Any, index_period: float) -> str | None:
+    """calibration_switch_to_index: [] or two distances within (-P, 2P) (rad)."""
+    v, reason = as_vector(names.P_CALIBRATION_SWITCH_TO_INDEX, value, (0, 2))
+    if v is None:
+        return reason
+    if np.any(np.abs(v - 0.5 * index_period) >= 1.5 * index_period):
+        return (f'{names.P_CALIBRATION_SWITCH_TO_INDEX} must lie within one index period '
+                f'({index_period:.6g} rad) of [0, {index_period:.6g}] rad')
+    return None
+
+
+def check_region(value: Any) -> str | None:
+    """calibrated_region: [] or x_min < x_max, y_min < y_max (m)."""
+    v, reason = as_vector(names.P_CALIBRATED_REGION, value, (0, 4))
+    if v is None or v.size == 0:
+        return reason
+    if not (v[0] < v[1] and v[2] < v[3]):
+        return f'{names.P_CALIBRATED_REGION} must be [x_min, x_max, y_min, y_max] with min < max'
+    return None
+
+
+def check_date(value: Any) -> str | None:
+    if not isinstance(value, str):
+        return f'{names.P_CALIBRATION_DATE} must be a string (ISO 8601 UTC)'
+    try:
+        if value:
+            datetime.datetime.fromisoformat(value)
+    except ValueError:
+        return f'{names.P_CALIBRATION_DATE} must be ISO 8601 (e.g. 2025-01-31T12:00:00Z), ' \
+               f'got {value!r}'
+    return None
+
+
+def foreign_robot(made_on: str, robot_id: str) -> str | None:
+    """Reason a calibration made on ``made_on`` does not fit robot ``robot_id``, or None."""
+    if made_on and robot_id and made_on != robot_id:
+        return f'made on robot {made_on}, this driver is robot {robot_id}'
+    return None
+
+
+def check_calibration_write(changes: Mapping[str, Any], robot_id: str = '',
+                            index_period: float = DEFAULT_INDEX_PERIOD) -> str | None:
+    """Reason to refuse the identity/record/policy part of a write, or None."""
+    policy = changes.get(names.P_INDEX_SLIP_POLICY, names.SLIP_CORRECT)
+    if policy not in names.SLIP_POLICIES:
+        return (f'{names.P_INDEX_SLIP_POLICY} must be one of {", ".join(names.SLIP_POLICIES)}, '
+                f'got {policy!r}')
+    checks = ((names.P_CALIBRATION_SWITCH_TO_INDEX,
+               lambda v: check_switch_record(v, index_period)),
+              (names.P_CALIBRATED_REGION, check_region), (names.P_CALIBRATION_DATE, check_date))
+    for name, check in checks:
+        reason = check(changes[name]) if name in changes else None
+        if reason:
+            return reason
+    for name in (names.P_CALIBRATION_ID, names.P_CALIBRATION_ROBOT_ID):
+        if name in changes and not isinstance(changes[name], str):
+            return f'{name} must be a string'
+    reason = foreign_robot(changes.get(names.P_CALIBRATION_ROBOT_ID, ''), robot_id)
+    return f'calibration {reason}' if reason else None
 
 
 def check_interferometer_write(changes: Mapping[str, Any]) -> str | None:
@@ -329,9 +440,26 @@ def section_names(node_name: str, namespace: str = '/') -> list[str]:
     return ['/**', node_name, '/' + node_name, full.lstrip('/'), full]
 
 
+def _record_values(found: Mapping[str, Any], robot_id: str, index_period: float
+                   ) -> dict[str, Any]:
+    """The record keys of a file, checked (a YAML timestamp is taken as its ISO text)."""
+    record = {}
+    for n in RECORD:
+        if n in found:
+            v = found[n]
+            record[n] = v.isoformat() if isinstance(v, (datetime.date, datetime.datetime)) else v
+    reason = foreign_robot(record.get(names.P_CALIBRATION_ROBOT_ID, ''), robot_id) \
+        or check_calibration_write(record, '', index_period)
+    if reason:
+        raise CalibrationFileError(reason)
+    return {n: [float(x) for x in v] if isinstance(v, list) else v for n, v in record.items()}
+
+
 def parse_calibration(data: Any, sections: Sequence[str],
-                      bounds: GeometryBounds, current: Mapping[str, Any]) -> dict[str, list]:
-    """Geometry values of a parsed calibration file, all checked; CalibrationFileError if not."""
+                      bounds: GeometryBounds, current: Mapping[str, Any], robot_id: str = '',
+                      index_period: float = DEFAULT_INDEX_PERIOD) -> dict[str, Any]:
+    """Geometry and record values of a parsed calibration file, all checked (the record made
+    on another robot than a non-empty ``robot_id`` too); CalibrationFileError if not."""
     if not isinstance(data, dict):
         raise CalibrationFileError('not a parameters file (expected a YAML mapping)')
     found: dict[str, Any] = {}
@@ -343,21 +471,23 @@ def parse_calibration(data: Any, sections: Sequence[str],
             params = section.get('ros__parameters') if isinstance(section, dict) else None
             if not isinstance(params, dict):
                 raise CalibrationFileError(f'section {key!r} has no ros__parameters mapping')
-            found.update({k: v for k, v in params.items() if k in GEOMETRY})
+            found.update({k: v for k, v in params.items() if k in GEOMETRY or k in RECORD})
     if not matched:
         raise CalibrationFileError(
             f'no section for this node ({" or ".join(sorted(set(sections[1:3])))} or /**)')
-    if not found:
+    if not any(n in found for n in GEOMETRY):
         raise CalibrationFileError(f'no {", ".join(GEOMETRY)} in ros__parameters')
+    record = _record_values(found, robot_id, index_period)
     values = {n: found.get(n, current[n]) for n in GEOMETRY}
     reason = check_geometry(values, bounds)
     if reason:
         raise CalibrationFileError(reason)
-    return {n: [float(x) for x in found[n]] for n in GEOMETRY if n in found}
+    return {**{n: [float(x) for x in found[n]] for n in GEOMETRY if n in found}, **record}
 
 
 def load_calibration_file(path: str, sections: Sequence[str], bounds: GeometryBounds,
-                          current: Mapping[str, Any]) -> dict[str, list]:
+                          current: Mapping[str, Any], robot_id: str = '',
+                          index_period: float = DEFAULT_INDEX_PERIOD) -> dict[str, Any]:
     """Read and check a calibration file; CalibrationFileError with a one-line reason."""
     try:
         text = Path(path).expanduser().read_text()
@@ -378,6 +508,6 @@ def load_calibration_file(path: str, sections: Sequence[str], bounds: GeometryBo
         raise CalibrationFileError(f'{path} is not valid YAML: {exc}'.splitlines()[0]) \
             from None
     try:
-        return parse_calibration(data, sections, bounds, current)
+        return parse_calibration(data, sections, bounds, current, robot_id, index_period)
     except CalibrationFileError as exc:
         raise CalibrationFileError(f'{path}: {exc}') from None

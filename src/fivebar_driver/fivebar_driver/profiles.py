@@ -17,6 +17,9 @@ Keys (all optional except ``true_home_position``)::
     frame_rotation: 0.0                             # rad, interferometer frame vs base frame
     switch_offset: [0.0490874, 0.0490874]           # rad, switch edge this far before the index
     start_position: [a, b]                          # rad, true joint angles at power-on
+    switch_drift: [0.0, 0.0]                        # rad, switch edges moved since calibration
+    switch_drift_per_homing: [0.0, 0.0]             # rad, further edge movement every homing
+    unmodelled: {backlash: [b1, b2], ...}           # errors outside the model (plant_errors)
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from fivebar_driver import plant_errors
 from fivebar_interfaces_py.kinematics import NOMINAL, FiveBarParams
 
 PACKAGE = 'fivebar_driver'
@@ -39,7 +43,8 @@ DEFAULT_SWITCH_OFFSET = math.pi / 64
 #: Power-on position below the switch, so that homing first drives toward it.
 DEFAULT_START_BELOW_SWITCH = 0.1
 KEYS = ('description', 'true_home_position', 'true_link_lengths', 'true_link_lengths_extended',
-        'frame_rotation', 'switch_offset', 'start_position')
+        'frame_rotation', 'switch_offset', 'start_position', plant_errors.KEY,
+        'switch_drift', 'switch_drift_per_homing')
 
 
 class ProfileError(ValueError):
@@ -55,11 +60,21 @@ class SimProfile:
     start_position: tuple[float, float] | None = None
     description: str = ''
     path: str = ''
+    unmodelled: plant_errors.Unmodelled = plant_errors.Unmodelled()   # all off
+    #: rad: how far each switch edge has moved since the day the profile's calibration was made
+    #: (+ = later in the positive homing direction, i.e. toward +phi)
+    switch_drift: tuple[float, float] = (0.0, 0.0)
+    #: rad per homing: a switch creeping during a run (homing k sees drift + k * this)
+    switch_drift_per_homing: tuple[float, float] = (0.0, 0.0)
 
     @property
     def switch_angles(self) -> np.ndarray:
-        """Physical angles of the two switch edges, rad."""
-        return self.truth.home - np.asarray(self.switch_offset)
+        """Physical angles of the two switch edges at power-on (with switch_drift), rad."""
+        return self.truth.home - np.asarray(self.switch_offset) + np.asarray(self.switch_drift)
+
+    def switch_angles_at(self, homing: int) -> np.ndarray:
+        """The switch edges at the ``homing``-th homing since power-on (0 = the first), rad."""
+        return self.switch_angles + int(homing) * np.asarray(self.switch_drift_per_homing)
 
     @property
     def start(self) -> np.ndarray:
@@ -145,11 +160,19 @@ def parse_profile(data: Any, name: str = 'profile', path: str = '') -> SimProfil
         raise ProfileError('frame_rotation must be a finite number (rad)')
     offset = _vector(data, 'switch_offset', 2, (DEFAULT_SWITCH_OFFSET, DEFAULT_SWITCH_OFFSET))
     start = _vector(data, 'start_position', 2) if 'start_position' in data else None
+    drift = _vector(data, 'switch_drift', 2, (0.0, 0.0))
+    creep = _vector(data, 'switch_drift_per_homing', 2, (0.0, 0.0))
+    try:
+        unmodelled = plant_errors.parse(data.get(plant_errors.KEY))
+    except plant_errors.PlantErrorsError as exc:
+        raise ProfileError(str(exc)) from None
     return SimProfile(
         name=name, truth=truth, frame_rotation=float(rotation),
         switch_offset=(float(offset[0]), float(offset[1])),
         start_position=None if start is None else (float(start[0]), float(start[1])),
-        description=str(data.get('description', '')), path=path)
+        description=str(data.get('description', '')), path=path, unmodelled=unmodelled,
+        switch_drift=(float(drift[0]), float(drift[1])),
+        switch_drift_per_homing=(float(creep[0]), float(creep[1])))
 
 
 def load_profile(name_or_path: str) -> SimProfile:

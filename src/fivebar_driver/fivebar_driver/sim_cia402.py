@@ -111,9 +111,11 @@ class SimulatedDrive:
 
     def __init__(self, node_id: int, eds: str, encoder: motor.EncoderSpec,
                  switch: motor.HomeSwitch, phi: float, rng: np.random.Generator,
-                 answers_sdo: bool = True):
+                 answers_sdo: bool = True, switch_creep: float = 0.0):
+        """``switch_creep``: rad the switch edge moves on every homing (a creeping switch)."""
         self.node = canopen.LocalNode(node_id, eds)
         self.encoder, self.switch, self.rng = encoder, switch, rng
+        self.switch_creep, self.homings = float(switch_creep), 0
         self.units = p402.PositionUnits.from_objects((encoder.counts_per_revolution, 1))
         self.answers_sdo = answers_sdo
         #: fault injection (tests): 0x1010 'save' is refused with ABORT_CANNOT_STORE
@@ -291,7 +293,10 @@ class SimulatedDrive:
         method = p402.HOMING_METHODS[self._homing_method()]
         speeds = (self.value(p402.HOMING_SPEEDS, 1) * self.units.angle,
                   self.value(p402.HOMING_SPEEDS, 2) * self.units.angle)
-        self.homing = DriveHoming(method, self.phi, self.switch, self.encoder, speeds, self.rng)
+        switch = motor.HomeSwitch(self.switch.angle + self.homings * self.switch_creep,
+                                  self.switch.sigma)
+        self.homings += 1
+        self.homing = DriveHoming(method, self.phi, switch, self.encoder, speeds, self.rng)
         self.homing_bits = 0                             # in progress
 
     def _stop_homing(self) -> None:
@@ -457,7 +462,8 @@ class SimulatedCia402Rig:
             SimulatedDrive(int(node_ids[i]), eds,
                            motor.with_index_at(base, float(profile.truth.home[i])),
                            motor.HomeSwitch(float(profile.switch_angles[i]), switch_sigma),
-                           float(profile.start[i]), rng, bool(answers_sdo[i]))
+                           float(profile.start[i]), rng, bool(answers_sdo[i]),
+                           profile.switch_drift_per_homing[i])
             for i in range(2)]
         self.network = canopen.Network()
         self.network.NOTIFIER_CYCLE = NOTIFIER_CYCLE

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from fivebar_driver import motor
+from fivebar_driver import motor, plant_errors
 from fivebar_driver.backend import BackendConfig, MotorCommand, MotorState
 from fivebar_driver.profiles import SimProfile
 from fivebar_interfaces_py import kinematics
@@ -50,6 +50,7 @@ class SimulatedMotorBackend:
         self.switches = [motor.HomeSwitch(float(a), self.switch_sigma)
                          for a in self.profile.switch_angles]
         self._rng = np.random.default_rng(self.seed)
+        self._homings = 0        # homings started since power-on (a creeping switch moves)
         self._phi_zero = np.array(self.profile.start, dtype=float)  # counter zero at power-on
         self._offset = np.zeros(2)
         self._velocity = np.zeros(2)
@@ -57,6 +58,11 @@ class SimulatedMotorBackend:
         self._homing = None
         self._switch_to_index = np.zeros(2)
         self._fault = ''
+        # errors outside the model (the profile's unmodelled), when there are any
+        self._errors: plant_errors.JointErrors | None = None
+        if self.profile.unmodelled.plant_active:
+            self._errors = plant_errors.JointErrors(self.profile.unmodelled, truth)
+            self._errors.reset(self.true_angles())
 
     def activate(self) -> None:
         self._active = True
@@ -81,6 +87,10 @@ class SimulatedMotorBackend:
             self._velocity = np.zeros(2)
         if command.home:
             phi = self.true_angles()
+            # the switch edges where they are at this homing (switch_drift_per_homing)
+            self.switches = [motor.HomeSwitch(float(a), self.switch_sigma)
+                             for a in self.profile.switch_angles_at(self._homings)]
+            self._homings += 1
             self._homing = [motor.HomingSequence(phi[i], self.switches[i], self.encoders[i],
                                                  self.config.homing_velocity, self._rng)
                             for i in range(2)]
@@ -106,6 +116,8 @@ class SimulatedMotorBackend:
                 self._switch_to_index = np.array([s.switch_to_index for s in self._homing])
                 self._homing = None
                 self._homed = done = True
+        if self._errors is not None:
+            self._errors.step(period, self.true_angles())
         return MotorState(
             counts=self.encoders[0].counts(self._offset), velocity=self._velocity.copy(),
             homing=self._homing is not None, homed=self._homed, homing_done=done,
@@ -123,8 +135,19 @@ class SimulatedMotorBackend:
         present position, e.g. a whole planned move at once.
         """
         q = self.true_angles() if offsets is None else self._phi_zero + np.asarray(offsets)
+        if self._errors is not None:   # encoder angles -> true joints -> true end point
+            return self._errors.now() if offsets is None else self._errors.path(q)
         return kinematics.forward(q, self.profile.truth).values
 
+    @property
+    def truth_epoch(self) -> int:
+        """Changes when the truth moves at rest: thermal growth, every TRUTH_REFRESH s."""
+        return 0 if self._errors is None else int(self._errors.time / TRUTH_REFRESH)
+
+
+#: Simulated seconds between re-evaluations of a resting truth that drifts (thermal growth: a
+#: few nm in that time with the profiles' time constants of minutes).
+TRUTH_REFRESH = 0.1
 
 #: ``publish(stamp, xy)``: send the true end point xy (m, base frame) stamped ``stamp``.
 TruthCallback = Callable[[Any, np.ndarray], None]
@@ -167,7 +190,9 @@ class SimulationSide:
                 self._plan_truth = self._backend.ground_truth(plan.position)
                 self._plan_version = plan.version
             return self._plan_truth[plan.index]
-        key = self._backend.true_angles().tobytes()
+        # at rest the truth moves only with the angles (and slow drift: ``truth_epoch``)
+        key = self._backend.true_angles().tobytes() + \
+            int(getattr(self._backend, 'truth_epoch', 0)).to_bytes(8, 'little', signed=True)
         if key != self._rest_key:
             self._rest_truth = self._backend.ground_truth()
             self._rest_key = key

@@ -27,6 +27,7 @@ DRIVER_STATUS = '~/status'               # diagnostic_msgs/DiagnosticStatus (pub
 HOME = '~/home'
 STOP = '~/stop'
 RESET_FAULT = '~/reset_fault'            # clear a latched drive fault (cia402 backend)
+CONFIRM_CALIBRATION = '~/confirm_calibration'  # make a leased calibration permanent
 # Driver motion-request services answer whether a command was accepted (std_srvs/Trigger is
 # used only for home/stop; commands go over the topics above and their outcome on ~/status).
 
@@ -42,6 +43,7 @@ CAL_CANCEL = '~/cancel'                  # std_srvs/Trigger
 CAL_PROGRESS = '~/progress'              # diagnostic_msgs/DiagnosticStatus
 CAL_RESULT = '~/result'                  # std_msgs/String (JSON), transient local
 CAL_SWEEP_META = '~/sweep_meta'          # std_msgs/String (JSON): in the run's bag only
+CAL_REPEATABILITY = '~/repeatability'    # std_srvs/Trigger: homing repeatability run
 
 # Driver parameters (SI)
 P_HOME_POSITION = 'home_position'        # double[2], rad
@@ -72,6 +74,19 @@ P_REFUSE_INDEX_RISK = 'refuse_index_risk'  # bool: refuse homing (true) or warn 
 P_SIM_PROFILE = 'sim_profile'            # string: simulation profile name or YAML path
 P_SIM_SEED = 'sim_seed'                  # int
 P_HOMING_VELOCITY = 'homing_velocity'    # double, rad/s
+# Calibration identity, record and lease (issue 10; docs in fivebar_driver.calibration_record)
+P_ROBOT_ID = 'robot_id'                  # string (read only): which robot this driver drives
+P_INDEX_SLIP_POLICY = 'index_slip_policy'  # SLIP_POLICIES
+P_CALIBRATION_ID = 'calibration_id'      # string: '' | CALIBRATION_MANUAL | the id
+P_CALIBRATION_DATE = 'calibration_date'  # string, ISO 8601 UTC
+P_CALIBRATION_ROBOT_ID = 'calibration_robot_id'  # string: the robot the calibration was made on
+P_CALIBRATION_SWITCH_TO_INDEX = 'calibration_switch_to_index'  # double[0 or 2], rad (d0)
+P_CALIBRATED_REGION = 'calibrated_region'  # double[0 or 4], m: x_min, x_max, y_min, y_max
+P_CALIBRATION_LEASE = 'calibration_lease'  # double, s: > 0 in a geometry set = leased adoption
+SLIP_CORRECT = 'correct'                 # shift the believed home by the whole periods
+SLIP_REFUSE = 'refuse'                   # fail the homing; no motion until a clean homing
+SLIP_POLICIES = (SLIP_CORRECT, SLIP_REFUSE)
+CALIBRATION_MANUAL = 'manual'            # calibration_id after a geometry write without an id
 
 # Interferometer parameters
 P_MODE = 'mode'                          # 'displacement' | 'absolute'
@@ -112,9 +127,19 @@ P_CAL_ADOPT = 'adopt'                    # bool
 P_CAL_VERIFY = 'verify'                  # bool
 P_CAL_VERIFY_POINTS = 'verify_points'    # int
 P_CAL_VERIFY_LIST = 'verify_list'        # double[2M], m
+P_CAL_APPROACH = 'approach'              # 'direct' | 'unidirectional' | 'bidirectional'
+P_CAL_PRE_TRAVEL = 'pre_travel'          # double, rad: joint travel before each arrival
+P_CAL_APPROACH_DIRECTION = 'approach_direction'  # double[2], +1 / -1 per joint
+P_CAL_PASSES = 'passes'                  # int: times the plan is swept
+P_CAL_DRIFT_CORRECTION = 'drift_correction'  # bool: reference visits, drift removed
+P_CAL_DRIFT_REFERENCE = 'drift_reference'  # double[0 or 2], m ([] = the home point)
 P_CAL_OUTPUT_DIR = 'output_dir'          # string ('' = $ROS_HOME/fivebar_calibration[/ns])
 P_CAL_PLOTS = 'plots'                    # bool
 P_CAL_RECORD_BAG = 'record_bag'          # bool: record each run as a rosbag2 (MCAP)
+P_CAL_LEASE = 'calibration_lease'       # double, s: lease asked on adoption (-1 = auto, 0 = none)
+P_CAL_REPEAT_COUNT = 'repeat_count'      # int, homings of a repeatability run
+P_CAL_REPEAT_EXCURSION = 'repeat_excursion'  # double, rad: joint move away between homings
+P_CAL_REPEAT_TOLERANCE = 'repeat_tolerance'  # double, m: end-point spread still repeatable
 P_CAL_DRIVER_NODE = 'driver_node'        # string (read only)
 P_CAL_INTERFEROMETER_NODE = 'interferometer_node'  # string (read only)
 P_CAL_ID_HOME = 'identified_home_position'  # double[2], rad (output)
@@ -167,6 +192,20 @@ DRIVER_KEY_BACKEND = 'backend'           # P_BACKEND choice the driver runs on
 DRIVER_KEY_SIM_PROFILE = 'sim_profile'   # simulation profile name (sim backend only)
 DRIVER_KEY_FAULT = 'fault'               # '' or the one-line drive fault (motion refused)
 DRIVER_KEY_CAN = 'can_bus'               # cia402 backend: interface, channel, node ids
+DRIVER_KEY_ROBOT_ID = 'robot_id'         # P_ROBOT_ID
+DRIVER_KEY_CALIBRATION_ID = 'calibration_id'  # '' | 'manual' | the id
+DRIVER_KEY_CALIBRATION_DATE = 'calibration_date'  # ISO 8601 UTC or ''
+DRIVER_KEY_CALIBRATION_LEASE = 'calibration_lease'  # LEASE_* texts
+DRIVER_KEY_INDEX_SLIP = 'index_slip'     # 'n1,n2' whole index periods (ints), last homing
+DRIVER_KEY_SWITCH_DRIFT = 'switch_drift'  # rad, 'a,b' = wrap(d1 - d0); '' without a record
+DRIVER_KEY_SWITCH_TO_HOME_INDEX = 'switch_to_home_index'  # rad, 'a,b': d1 - slip * P
+DRIVER_KEY_CALIBRATED_REGION = 'calibrated_region'  # m, 'x0,x1,y0,y1' or ''
+DRIVER_KEY_IN_CALIBRATED_REGION = 'in_calibrated_region'  # FLAG_TRUE | FLAG_FALSE | 'unknown'
+FLAG_UNKNOWN = 'unknown'
+LEASE_NONE = 'none'
+LEASE_PENDING = 'pending'                # shown as 'pending: <s> s left'
+LEASE_CONFIRMED = 'confirmed'
+LEASE_EXPIRED = 'expired: reverted'
 # Driver states (values of DRIVER_KEY_STATE and of LOOP_KEY_STATE)
 STATE_UNHOMED = 'unhomed'
 STATE_HOMING = 'homing'
