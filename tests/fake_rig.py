@@ -7,6 +7,17 @@ event as the ROS adapter does. Faults are injected with ``on(event, k, action)``
 runs at the k-th (0-based) call of ``event`` (home, zero, move, sample, set_geometry, progress
 of a state), and may raise what the real adapter would raise or change the rig (break the beam,
 write the driver's parameters as another client would, lag the sensor).
+
+Homing follows ``FakeHoming`` (the driver's own encoder and switch model,
+``fivebar_driver.motor``): per motor a switch some distance before the true home index, with
+trigger noise and a drift per homing; a switch that drifts across an index lands homing on the
+neighbouring index, and the true joint angles at home move by that index period. Like the
+driver (``fivebar_driver.index_slip``, policy ``correct``) the fake compares each homing's
+switch-to-index with its record ``calibration_switch_to_index`` and shifts its believed home by
+the whole periods it slipped. Adoption with ``calibration_lease`` > 0 is pending until
+``confirm_calibration``; ``expire_lease()`` is the driver's lease running out (the values
+before the adoption come back). A geometry write without ``calibration_id`` makes it 'manual'
+and clears the record, as the driver does (``fivebar_driver.calibration_record``).
 """
 
 from __future__ import annotations
@@ -14,18 +25,40 @@ from __future__ import annotations
 import math
 from collections import defaultdict
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from fivebar_calibration import rig_port as port
 from fivebar_calibration import rig_rules as rules
 from fivebar_calibration import sampling
+from fivebar_driver import calibration_record, index_slip
+from fivebar_driver.motor import EncoderSpec, HomeSwitch, homing_index, with_index_at
 from fivebar_interfaces_py import kinematics, measurement, names
 from fivebar_interfaces_py.kinematics import FiveBarParams
 
 PAPER_EXPERIMENT = FiveBarParams.from_lengths([0.734212, 2.420469],
                                               [0.024889896, 0.069854834, 0.099864719])
 STEP = 2.0 * math.pi / 2 ** 22   # encoder resolution, rad
+PERIOD = 2.0 * math.pi / 64      # index period, rad
+INDEX_MARGIN = 0.01              # the driver's default index_margin, rad
+
+
+@dataclass(frozen=True)
+class FakeHoming:
+    """Homing of the fake: per motor the switch ``offset`` rad before the true home index,
+    its trigger noise ``sigma`` (rad) and its ``drift`` (rad per homing, positive: the switch
+    triggers later; the first homing has none)."""
+
+    offset: tuple[float, float] = (math.radians(2.813), math.radians(1.406))
+    sigma: float = 0.0
+    drift: tuple[float, float] = (0.0, 0.0)
+    seed: int = 7
+
+
+def _drive_values(v: Any) -> Any:
+    return [float(x) for x in v] if isinstance(v, (list, tuple, np.ndarray)) else v
 
 
 class FakeRig:
@@ -33,8 +66,27 @@ class FakeRig:
 
     def __init__(self, truth: FiveBarParams = PAPER_EXPERIMENT, mode: str = 'displacement',
                  sigma: float = 1e-5, seed: int = 1, nominal: FiveBarParams = kinematics.NOMINAL,
-                 rotation: float = 0.0) -> None:
+                 rotation: float = 0.0, homing: FakeHoming = FakeHoming(),
+                 leases: bool = True) -> None:
         self.truth, self.mode, self.sigma, self.nominal = truth, mode, sigma, nominal
+        self.homing = homing
+        self.home_rng = np.random.default_rng(homing.seed)
+        self.homings = 0
+        self.true_homes: list[np.ndarray] = []   # the true joint angles at each homing's home
+        self.switch_history: list[np.ndarray] = []   # each homing's switch-to-index (rad)
+        self.home_shift = np.zeros(2)     # true home index - truth.home (whole index periods)
+        self.d = np.full(2, np.nan)       # switch-to-index of the last homing (rad)
+        self.slip = np.zeros(2, dtype=np.int64)   # index periods the last homing slipped
+        self.robot_id = 'fake_robot'
+        # the driver's calibration record (contract of issue 10); {} = an older driver
+        self.record: dict[str, Any] = {names.P_CALIBRATION_ID: '',
+                                       names.P_CALIBRATION_DATE: '',
+                                       names.P_CALIBRATION_ROBOT_ID: '',
+                                       names.P_CALIBRATION_SWITCH_TO_INDEX: [],
+                                       names.P_CALIBRATED_REGION: [],
+                                       names.P_CALIBRATION_LEASE: 0.0} if leases else {}
+        self.lease: dict[str, Any] | None = None   # the values before a pending adoption
+        self.lease_log: list[str] = []   # 'pending', 'confirmed', 'expired', 'refused ...'
         self.rotation = rotation
         self.rng = np.random.default_rng(seed)
         self.geometry = {names.P_HOME_POSITION: list(nominal.home),
@@ -46,9 +98,8 @@ class FakeRig:
         self.beam_ok = True
         self.epoch = 0
         self.run_epoch: int | None = None   # the zero the run made
-        self.home_answer = ('homed: motor_1 switch-to-index 2.813 deg, motor_2 switch-to-index '
-                            '1.406 deg')
         self.lag = False               # the sensor keeps showing the previous point
+        self.home_answer: str | None = None   # the driver's homing answer, when set
         self._last = np.zeros(2)
         self.clock_ns = 1_000_000_000   # the sensor's stamps: one sample a microsecond (rate)
         self.waits = port.Waits()
@@ -75,8 +126,52 @@ class FakeRig:
         return FiveBarParams.from_parameters(g[names.P_HOME_POSITION], g[names.P_LINK_LENGTHS],
                                              g[names.P_LINK_LENGTHS_EXTENDED])
 
+    def true_home(self) -> np.ndarray:
+        """The true joint angles at the index the last homing zeroed on (rad)."""
+        return self.truth.home + self.home_shift
+
+    def believed_home(self) -> np.ndarray:
+        """The joint angles the driver believes at its home index: home_position shifted by
+        the slip it corrects (rad)."""
+        return self.model().home + self.slip * PERIOD
+
     def true_point(self) -> np.ndarray:
-        return kinematics.forward(self.truth.home + self.dq, self.truth).values
+        return kinematics.forward(self.true_home() + self.dq, self.truth).values
+
+    def _homing_model(self) -> tuple[np.ndarray, np.ndarray]:
+        """(true home index, switch-to-index) of the next homing, per motor (rad)."""
+        h = self.homing
+        index, d = np.zeros(2), np.zeros(2)
+        for j in range(2):
+            encoder = with_index_at(EncoderSpec(), float(self.truth.home[j]))
+            switch = HomeSwitch(float(self.truth.home[j] - h.offset[j]
+                                      + self.homings * h.drift[j]), h.sigma)
+            trigger = float(switch.trigger_angles(self.home_rng))
+            index[j] = float(homing_index(trigger, encoder))
+            d[j] = index[j] - trigger
+        return index, d
+
+    def all_params(self) -> dict[str, Any]:
+        return {**self.geometry, **self.record}
+
+    def expire_lease(self) -> None:
+        """The driver's lease ran out: every value of the adoption set as it was before."""
+        if self.lease is not None:
+            self._write(self.lease)
+            self._compare()
+            self.lease = None
+            self.lease_log.append('expired')
+
+    def _write(self, values: dict[str, Any]) -> None:
+        for n, v in values.items():
+            target = self.geometry if n in self.geometry else self.record
+            target[n] = _drive_values(v)
+
+    def _compare(self) -> None:
+        """The last homing against the record (at homing, and when the record changes)."""
+        d0 = calibration_record.record_of(self.record.get(names.P_CALIBRATION_SWITCH_TO_INDEX))
+        self.slip = index_slip.index_slip(d0, self.d, PERIOD).periods if self.homed \
+            else np.zeros(2, dtype=np.int64)
 
     def _check(self) -> None:
         if self.waits.cancel.is_set():
@@ -100,7 +195,9 @@ class FakeRig:
                             np.array(g[names.P_LINK_LENGTHS_EXTENDED]), self.nominal, self.model(),
                             self.mode, margin=0.1, lower=[-0.5, 1.1416], upper=[2.0, 3.6416],
                             step=STEP, time_scale=1e6, max_velocity=2.0, max_acceleration=20.0,
-                            rate=1e6, noise_sigma=[self.sigma, self.sigma], publish_rate=1e6)
+                            rate=1e6, noise_sigma=[self.sigma, self.sigma], publish_rate=1e6,
+                            robot_id=self.robot_id, index_per_revolution=64,
+                            index_margin=INDEX_MARGIN, record=dict(self.record))
 
     def check_free(self) -> None:
         self.event('check_free')
@@ -109,9 +206,26 @@ class FakeRig:
         self._check()
         self.log.append('home')
         self.event('home')
+        index, self.d = self._homing_model()
+        self.homings += 1
+        self.home_shift = index - self.truth.home
+        self.true_homes.append(index.copy())
+        self.switch_history.append(self.d.copy())
         self.dq = np.zeros(2)
         self.homed = True
-        return self.home_answer
+        self._compare()
+        if self.home_answer is not None:
+            return self.home_answer
+        return 'homed: ' + ', '.join(f'{n} switch-to-index {math.degrees(x):.3f} deg'
+                                     for n, x in zip(names.JOINT_NAMES, self.d, strict=True))
+
+    def switch_to_index(self) -> np.ndarray:
+        self._check()
+        return self.d.copy()
+
+    def switch_to_home_index(self) -> np.ndarray:
+        self._check()
+        return self.d - self.slip * PERIOD if self.record else self.d.copy()
 
     def zero(self) -> str | None:
         self._check()
@@ -135,20 +249,21 @@ class FakeRig:
             if not res.ok:
                 raise port.RunError(f'driver refused the move to {label}: refused: out of reach')
             joints = res.values
-        self.dq = np.round((np.asarray(joints, dtype=float) - model.home) / STEP) * STEP
+        home = self.believed_home()
+        self.dq = np.round((np.asarray(joints, dtype=float) - home) / STEP) * STEP
         self.log.append(f'move {label}')
-        return model.home + self.dq
+        return home + self.dq
 
-    def wait_at_rest(self, target, tol, timeout, label) -> np.ndarray:
+    def wait_at_rest(self, target, tol, timeout, label, period=0.0) -> np.ndarray:
         self._check()
         self._check_geometry(label)   # a broken beam is cleared by the zero that follows
-        q = self.model().home + self.dq
-        if target is not None and np.max(np.abs(q - target)) > tol:
+        q = self.believed_home() + self.dq
+        if target is not None and rules.rest_offset(q, target, period) > tol:
             raise port.RunError(f'timed out after {timeout:g} s waiting for {label}')
         return q
 
     def resting(self, target, tol) -> bool:
-        return bool(np.max(np.abs(self.model().home + self.dq - target)) <= tol)
+        return bool(np.max(np.abs(self.believed_home() + self.dq - target)) <= tol)
 
     def sample(self, spec: port.SampleSpec, deadline: float, label: str) -> sampling.Reading:
         self._check()
@@ -200,14 +315,40 @@ class FakeRig:
         self.event('set_geometry')
         if self.calls.get('refuse_geometry'):
             return 'home_position[0] is 0.9 rad from nominal (bound 0.2 rad)'
-        self.geometry = {n: [float(v) for v in values.get(n, self.geometry[n])]
-                         for n in self.geometry}
+        unknown = [n for n in values if n not in self.geometry and n not in self.record]
+        if unknown:   # as set_parameters_atomically: an undeclared name refuses the whole set
+            return f'parameter {unknown[0]} is not declared'
+        before = {n: _drive_values(v) for n, v in self.all_params().items() if n in values}
+        changes = any(_drive_values(values[n]) != self.geometry[n] for n in self.geometry
+                      if n in values)
+        lease = float(values.get(names.P_CALIBRATION_LEASE, 0.0))
+        if self.record:   # a driver of issue 10: a write without an id is 'manual'
+            values = {**values, **calibration_record.manual_additions(values)}
+        self._write(values)
+        self._compare()
         self.log.append('set_geometry')
+        if changes and lease > 0.0:
+            self.lease = before
+            self.lease_log.append('pending')
+        elif changes:
+            self.lease = None   # a write without a lease is permanent, the pending one too
+        return None
+
+    def confirm_calibration(self) -> str | None:
+        self._check()
+        self.event('confirm')
+        self.log.append('confirm')
+        if self.lease is None:
+            self.lease_log.append('refused: nothing pending')
+            return 'no adoption is pending confirmation'
+        self.lease = None
+        self.lease_log.append('confirmed')
         return None
 
     def read_geometry(self, names_) -> dict:
         self._check()
-        return {n: list(self.geometry[n]) for n in names_}
+        params = self.all_params()
+        return {n: _drive_values(params[n]) for n in names_ if n in params}
 
     def wait_geometry_shown(self, geometry) -> None:
         self._check()
@@ -244,4 +385,4 @@ def refuse(message: str, kind: type = port.RunError) -> Callable[[FakeRig], None
     return action
 
 
-__all__ = ['FakeRig', 'PAPER_EXPERIMENT', 'refuse']
+__all__ = ['FakeHoming', 'FakeRig', 'PAPER_EXPERIMENT', 'PERIOD', 'refuse']

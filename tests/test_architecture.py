@@ -27,7 +27,10 @@ PURE = ('fivebar_calibration/procedure.py', 'fivebar_calibration/run_record.py',
         'fivebar_driver/interferometer_model.py', 'fivebar_driver/params.py',
         'fivebar_interfaces_py/kinematics.py', 'fivebar_interfaces_py/measurement.py',
         'fivebar_interfaces_py/names.py', 'fivebar_interfaces_py/param_spec.py',
-        'fivebar_interfaces_py/naming.py')
+        'fivebar_interfaces_py/naming.py', 'fivebar_calibration/repeatability.py',
+        'fivebar_calibration/adoption.py', 'fivebar_driver/index_slip.py',
+        'fivebar_driver/lease.py', 'fivebar_driver/calibration_record.py',
+        'fivebar_driver/plant_errors.py', 'fivebar_driver/profiles.py')
 
 
 def _files() -> list[Path]:

@@ -2,7 +2,8 @@
 # `/**` applies them whatever the node's name or namespace (-r __ns:=/robot1).
 # Equal to the defaults in fivebar_calibration/settings.py (tests/test_calib_plan.py checks).
 # Not listed here because an empty list has no type in a params file: grid_center ([] = the
-# nominal home point), points, verify_list, and the outputs identified_*.
+# nominal home point), points, verify_list, drift_reference ([] = the home point), and the
+# outputs identified_*.
 /**:
   ros__parameters:
     plan: grid                  # grid | list | optimal
@@ -30,8 +31,17 @@
     adopt: true
     verify: true
     verify_points: 9            # held-out points at grid cell centres
+    approach: direct            # direct | unidirectional | bidirectional
+    pre_travel: 0.005           # rad of joint travel before each arrival (not direct)
+    approach_direction: [1.0, 1.0]  # +1 / -1 per joint: the side every arrival comes from
+    passes: 1                   # times the plan is swept
+    drift_correction: false     # reference visits between passes; drift removed
     output_dir: ''              # '' = $ROS_HOME/fivebar_calibration[/namespace]
     plots: true
     record_bag: true            # the run as a rosbag2 (MCAP) in runs/<time>/bag
+    calibration_lease: -1.0     # s the driver waits for the confirmation after adopting (-1 = automatic, 0 = none)
+    repeat_count: 10            # homings of a ~/repeatability run
+    repeat_excursion: 0.05      # rad: joints move this far away (negative) between homings
+    repeat_tolerance: 1.0e-05   # m: end-point spread at home still repeatable
     driver_node: fivebar_driver          # relative to this node's namespace, or absolute
     interferometer_node: interferometer

@@ -26,6 +26,17 @@ near it, below); its reading is the average (``sampling.average``) of the
   until the next command or until the robot moves; the interferometer is taken to have been
   zeroed at home (zero_dq 0, 0).
 
+* A run's bag made with sweep practice (``approach``, ``passes``, ``drift_correction``): its
+  record lists every measurement of the sweep in order (``visits``: plan index or reference
+  visit number, pass, arrival direction, reference flag; ``sweep_plan.visit_record``) and the
+  drift reference's point; the n-th joint command of the sweep is the n-th measurement, so the
+  rows carry the practice columns the node wrote (``t`` from the samples' own stamps) and
+  ``parse_sweep`` combines them as it does the run's CSV (drift removed, reversal, spread): the
+  same sweep. The joint commands after the sweep (the reference visits around the verification)
+  are left out, with a note. A practice run recorded without that list (its ``csv_meta`` has
+  ``approach`` but the record no ``visits``) is refused with one line: its sweep.csv is the
+  record. Pre-travel moves are not recorded (they are not measurements).
+
 A bag whose writer was killed (no ``metadata.yaml``, or an MCAP file cut short) is read as far
 as its complete records go (``salvage_mcap``): the points recorded before the cut, with a note
 (``sweep.meta['bag_notes']``); anything unreadable is a ``BagFileError`` (one line).
@@ -57,6 +68,7 @@ from fivebar_calibration.sweep_csv import (
     make_meta,
     parse_sweep,
     row_text,
+    stamp_time,
 )
 from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import names
@@ -152,6 +164,7 @@ class _Point:
     arrived: int = 0
     left: bool = False
     samples: list = field(default_factory=list)
+    stamps: list = field(default_factory=list)   # the samples' own stamps (ns)
 
 
 def _joints(msg: Any) -> tuple[np.ndarray, np.ndarray] | None:
@@ -198,7 +211,8 @@ def _segment(events: Iterable[tuple[int, str, Any]], own: bool, settle: int) -> 
             elif np.max(np.abs(q - cur.q)) > ARRIVAL_TOL or np.max(np.abs(v)) > REST_VELOCITY:
                 cur.left = True
         elif cur.q is not None and not cur.left and (own or t >= cur.arrived + settle):
-            cur.samples.append(value)
+            cur.samples.append(value[:2])
+            cur.stamps.append(value[2])
     return points
 
 
@@ -215,7 +229,7 @@ def _events(msgs: list[tuple[str, str, int, bytes]], topics: dict[str, str], own
             continue
         msg: Any = store.deserialize_cdr(raw, msgtype)
         if kind == 'measured_position':
-            value: Any = (float(msg.point.x), float(msg.point.y))
+            value: Any = (float(msg.point.x), float(msg.point.y), _stamp(msg, log))
         elif kind == 'target_pose':
             value = None
         else:
@@ -282,16 +296,17 @@ def _own_meta(m: dict) -> tuple[dict, np.ndarray]:
 
 def read_bag(path: str | Path, *, mode: str | None = None,
              nominal: kin.FiveBarParams | None = None, namespace: str | None = None,
-             settle: float | None = None) -> Sweep:
+             settle: float | None = None, keep_drift: bool = False) -> Sweep:
     """The sweep a bag holds (see the module docstring); BagFileError / SweepFileError (one
     line) when it cannot be used. ``mode`` and ``nominal`` apply to a user's bag (a run's own
     come from its record; ``identify`` flags override them later); ``settle`` (s) too (default:
-    the node's settle_time)."""
+    the node's settle_time). ``keep_drift``: a practice run's readings with the drift left in
+    (``sweep_csv.read_sweep``)."""
     name = str(path)
     msgs, cut = load_messages(path)
     notes: list[str] = []
     try:
-        sweep = _sweep_of(msgs, name, mode, nominal, namespace, settle, notes)
+        sweep = _sweep_of(msgs, name, mode, nominal, namespace, settle, notes, keep_drift)
     except SweepFileError as exc:
         if cut is None:
             raise
@@ -305,7 +320,7 @@ def read_bag(path: str | Path, *, mode: str | None = None,
 
 def _sweep_of(msgs: list[tuple[str, str, int, bytes]], name: str, mode: str | None,
               nominal: kin.FiveBarParams | None, namespace: str | None, settle: float | None,
-              notes: list[str]) -> Sweep:
+              notes: list[str], keep_drift: bool = False) -> Sweep:
     record = _sweep_meta(msgs, name)
     defaults = cfg.Settings()
     if record is not None:
@@ -326,21 +341,68 @@ def _sweep_of(msgs: list[tuple[str, str, int, bytes]], name: str, mode: str | No
                          rig=f'bag {Path(name).name}')
         home, topics, targets = p.home, _find_topics(msgs, namespace, name), np.zeros((0, 2))
         averaging = (1, defaults.outlier_mad_k, defaults.max_reading)
+    practice = None if record is None else _practice_record(record, targets, name)
     wait = defaults.settle_time if settle is None else settle
     points = _segment(_events(msgs, topics, record is not None, notes), record is not None,
                       round(wait * 1e9))
-    rows = _rows(points, meta['nominal'], home, targets, averaging, notes)
-    sweep = parse_sweep(head_text(meta) + ''.join(rows), name)
+    rows = _rows(points, meta['nominal'], home, targets, averaging, notes, practice)
+    sweep = parse_sweep(head_text(meta, practice is not None) + ''.join(rows), name,
+                        keep_drift)
     sweep.meta.update(source='bag', bag_own=record is not None)
     if record is None:
         sweep.meta['nominal_source'] = 'flag' if nominal is not None else 'default'
     return sweep
 
 
+def _practice_record(record: dict, targets: np.ndarray,
+                     name: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """A sweep-practice run's measurements in order ((K, 4): index, pass, direction,
+    reference; ``sweep_plan.visit_record``) and its drift reference point (m); None for a plain
+    run. A practice run recorded without them cannot be told apart: BagFileError (one line)."""
+    csv_meta = record.get('csv_meta') or {}
+    if 'visits' not in record:
+        if 'approach' not in csv_meta:
+            return None
+        raise BagFileError(f'{name}: a sweep-practice run (approach {csv_meta["approach"]}, '
+                           f'passes {csv_meta.get("passes", "?")}) recorded without its list of '
+                           'measurements: its sweep.csv is the record of the run')
+    try:
+        visits = np.asarray(record['visits'], dtype=np.int64).reshape(-1, 4)
+        reference = np.asarray(record['reference_target'], dtype=float).reshape(2)
+        bad = (visits[:, 3] == 0) & ((visits[:, 0] < 0) | (visits[:, 0] >= len(targets)))
+        if bad.any():
+            raise ValueError(f'measurement of point {visits[bad][0, 0]}, which the plan of '
+                             f'{len(targets)} points does not have')
+    except (KeyError, TypeError, ValueError) as exc:
+        raise BagFileError(f'{name}: the sweep_meta record is malformed '
+                           f'({type(exc).__name__}: {exc})') from None
+    return visits, reference
+
+
+def _practice_row(pt: _Point, r: sampling.Reading, practice: tuple[np.ndarray, np.ndarray],
+                  targets: np.ndarray, home: np.ndarray, t_first: float | None) -> tuple:
+    """(row, time) of a sweep-practice measurement: its columns as the node wrote them."""
+    visits, reference = practice
+    index, pass_no, direction, ref = (int(v) for v in visits[pt.index])
+    t = stamp_time(np.array(pt.stamps, dtype=np.int64))
+    t = 0.0 if t is None else t
+    start = t if t_first is None else t_first
+    return row_text(index, reference if ref else targets[index], pt.q - home, r.mean, r.std,
+                    r.n, pass_no, direction, ref, t - start), start
+
+
 def _rows(points: list[_Point], nominal: kin.FiveBarParams, home: np.ndarray,
-          targets: np.ndarray, averaging: tuple[int, float, float], notes: list[str]) -> list:
-    """Sweep CSV rows of the points with a reading; what was left out goes to ``notes``."""
-    rows, unread = [], []
+          targets: np.ndarray, averaging: tuple[int, float, float], notes: list[str],
+          practice: tuple[np.ndarray, np.ndarray] | None = None) -> list:
+    """Sweep CSV rows of the points with a reading; what was left out goes to ``notes``.
+    ``practice``: a practice run's measurements (``_practice_record``), one row each, with
+    the practice columns; the drift reference visits around its verification are not
+    sweep measurements (left out, noted)."""
+    rows, unread, t_first = [], [], None
+    if practice is not None and len(points) > len(practice[0]):
+        notes.append(f'{len(points) - len(practice[0])} joint command(s) after the sweep (the '
+                     'drift reference visits around the verification) left out')
+        points = points[:len(practice[0])]
     for pt in points:
         if pt.q is None or not pt.samples:
             unread.append(pt.index)
@@ -349,6 +411,10 @@ def _rows(points: list[_Point], nominal: kin.FiveBarParams, home: np.ndarray,
             r = sampling.average(np.array(pt.samples, dtype=float), *averaging)
         except sampling.SamplingError as exc:
             notes.append(f'point {pt.index} left out: {exc}')
+            continue
+        if practice is not None:
+            row, t_first = _practice_row(pt, r, practice, targets, home, t_first)
+            rows.append(row)
             continue
         # a user's bag has no plan: the target is where the nominal model puts the increments
         target = targets[pt.index] if pt.index < len(targets) else \

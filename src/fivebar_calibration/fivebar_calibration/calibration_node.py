@@ -9,6 +9,10 @@ API that ``calibrate --once`` and the tests use.
   not (already running; driver or interferometer not found; mode mismatch; a planned point
   unreachable or near a singularity, named; a plan that cannot identify the parameter set;
   another node commanding the driver; output folder not writable).
+* ``~/repeatability`` (std_srvs/Trigger): a homing-repeatability run (``repeatability``),
+  answered as ``~/start`` once its checks before motion are done, refused while any run goes
+  on, stopped by ``~/cancel``, with ``~/progress``; its result on ``~/result`` (key
+  ``repeatability``).
 * ``~/cancel`` (std_srvs/Trigger): the robot stops, nothing is adopted (values already adopted
   are rolled back); a run already persisting completes and says so.
 * ``~/progress`` (DiagnosticStatus, latched): state, point, total, eta_s, running, ...; at least
@@ -42,6 +46,7 @@ from fivebar_calibration import settings as cfg
 from fivebar_calibration.bag_record import BagRecorder
 from fivebar_calibration.procedure import Procedure, Run
 from fivebar_calibration.recording import bag_topics
+from fivebar_calibration.repeatability import Repeatability
 from fivebar_calibration.rig_port import FINAL, IDLE
 from fivebar_calibration.ros_rig import RosRig, resolve
 from fivebar_interfaces_py import conversions, names, qos
@@ -84,6 +89,8 @@ class CalibrationNode(Node):
         self._pub_result = self.create_publisher(String, names.CAL_RESULT, qos.LATCHED)
         self.create_service(Trigger, names.CAL_START, self._on_start, callback_group=g)
         self.create_service(Trigger, names.CAL_CANCEL, self._on_cancel, callback_group=g)
+        self.create_service(Trigger, names.CAL_REPEATABILITY, self._on_repeatability,
+                            callback_group=g)
         self.create_timer(PROGRESS_HEARTBEAT, self._heartbeat, callback_group=g)
         # loaded now (a second or more), so that the first ~/start answers at once
         import fivebar_calibration.identification  # noqa: F401  (its import cost now)
@@ -149,8 +156,9 @@ class CalibrationNode(Node):
                                       [float(x) for x in v]) for n, v in values.items()])
 
     # -- runs ----------------------------------------------------------------------------------
-    def _begin(self) -> tuple[Run | None, str]:
-        """Start a run's thread unless one runs; (run, '') or (None, why not)."""
+    def _begin(self, kind: str = 'calibration') -> tuple[Run | None, str]:
+        """Start a run's thread unless one runs; (run, '') or (None, why not). ``kind``:
+        'calibration' or 'repeatability'."""
         with self._lock:
             run = self._run
             if run is not None:
@@ -160,20 +168,26 @@ class CalibrationNode(Node):
             self._prepared.add_done_callback(lambda _f: None)   # wakes the executor when done
             self._prepared_event = threading.Event()
             self._run = run
-        node = self.get_fully_qualified_name()
-        recorder = BagRecorder(bag_topics(node, self.driver, self.interferometer),
-                               lambda: self.get_clock().now().nanoseconds) \
-            if run.settings.record_bag else None
-        procedure = Procedure(self.rig, run, node=node, namespace=self.get_namespace(),
-                              progress=self._on_progress, log=self._log,
-                              on_prepared=self._on_prepared, on_identified=self._set_outputs,
-                              recorder=recorder)
+        procedure = self._procedure(run) if kind == 'calibration' else Repeatability(
+            self.rig, run, node=self.get_fully_qualified_name(),
+            namespace=self.get_namespace(), progress=self._on_progress, log=self._log,
+            on_prepared=self._on_prepared)
         self._thread = threading.Thread(target=self._work, args=(procedure,), daemon=True,
                                         name='fivebar-calibration')
         self._thread.start()
         return run, ''
 
-    def _work(self, procedure: Procedure) -> None:
+    def _procedure(self, run: Run) -> Procedure:
+        node = self.get_fully_qualified_name()
+        recorder = BagRecorder(bag_topics(node, self.driver, self.interferometer),
+                               lambda: self.get_clock().now().nanoseconds) \
+            if run.settings.record_bag else None
+        return Procedure(self.rig, run, node=node, namespace=self.get_namespace(),
+                         progress=self._on_progress, log=self._log,
+                         on_prepared=self._on_prepared, on_identified=self._set_outputs,
+                         recorder=recorder)
+
+    def _work(self, procedure: Procedure | Repeatability) -> None:
         """The run's thread: the procedure always ends in a final state; then tell, and be
         ready for the next run first (a client reacting to the result may start at once)."""
         run = procedure.run
@@ -209,7 +223,15 @@ class CalibrationNode(Node):
                         response: Trigger.Response) -> Trigger.Response:
         """Answer once the checks before motion are done; the run's thread makes the service
         calls, this callback only awaits its verdict, so the executor keeps running."""
-        run, reason = self._begin()
+        return await self._answer_begin('calibration', response)
+
+    async def _on_repeatability(self, request: Trigger.Request,
+                                response: Trigger.Response) -> Trigger.Response:
+        """As ``~/start``, for a homing-repeatability run."""
+        return await self._answer_begin('repeatability', response)
+
+    async def _answer_begin(self, kind: str, response: Trigger.Response) -> Trigger.Response:
+        run, reason = self._begin(kind)
         prepared = self._prepared
         if run is None or prepared is None:
             self.get_logger().warning(f'start refused: {reason}')
@@ -258,10 +280,10 @@ class CalibrationNode(Node):
             self._publish_progress(run, run.state, self._sent[1])
 
     # -- API for calibrate --once and tests ------------------------------------------------------
-    def start(self) -> tuple[bool, str]:
-        """Start a calibration as ``~/start`` would (from a thread other than the executor's);
-        (accepted, message)."""
-        run, reason = self._begin()
+    def start(self, kind: str = 'calibration') -> tuple[bool, str]:
+        """Start a calibration (or a 'repeatability' run) as ``~/start`` would (from a thread
+        other than the executor's); (accepted, message)."""
+        run, reason = self._begin(kind)
         if run is None:
             return False, reason
         self._prepared_event.wait()

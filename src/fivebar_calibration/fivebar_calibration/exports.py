@@ -74,32 +74,37 @@ class Calibration:
     counts_per_revolution: int | None = None
     method: str = ''
     param_set: str = ''
+    robot_id: str = ''                           # the driver's robot_id ('' unknown)
 
     @classmethod
     def of(cls, values: Mapping[str, Sequence[float]], nominal: FiveBarParams, robot: str,
            sensor: str, date: str, counts_per_revolution: int | None = None, method: str = '',
-           param_set: str = '') -> Calibration:
+           param_set: str = '', robot_id: str = '') -> Calibration:
         """From the driver parameters (``IdentificationReport.driver_parameters()``)."""
         def floats(name: str) -> tuple[float, ...]:
             return tuple(float(v) for v in values.get(name) or ())
         return cls(floats(names.P_HOME_POSITION), floats(names.P_LINK_LENGTHS),
                    floats(names.P_LINK_LENGTHS_EXTENDED), nominal, robot, sensor, date,
-                   counts_per_revolution, method, param_set)
+                   counts_per_revolution, method, param_set, robot_id)
 
     @property
     def id(self) -> str:
         return calibration_id(self.home_position, self.link_lengths,
-                              self.link_lengths_extended, self.robot, self.date)
+                              self.link_lengths_extended, self.robot, self.date, self.robot_id)
 
 
 def calibration_id(home: Sequence[float], lengths: Sequence[float],
-                   extended: Sequence[float], robot: str, date: str) -> str:
-    """A short hash (12 hex digits) of the values, the robot and the date: the same
-    calibration has the same id wherever it is delivered (node, ``identify``, every file)."""
+                   extended: Sequence[float], robot: str, date: str,
+                   robot_id: str = '') -> str:
+    """A short hash (12 hex digits) of the values, the robot (the driver's name and, when it
+    has one, its robot_id) and the date: the same calibration has the same id wherever it is
+    delivered (node, ``identify``, every file, the driver's ~/status)."""
     blob = json.dumps({'home_position': [float(v) for v in home],
                        'link_lengths': [float(v) for v in lengths],
                        'link_lengths_extended': [float(v) for v in extended],
-                       'robot': robot, 'date': date}, sort_keys=True, separators=(',', ':'))
+                       'robot': robot, 'date': date, **({'robot_id': robot_id} if robot_id
+                                                        else {})},
+                      sort_keys=True, separators=(',', ':'))
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 

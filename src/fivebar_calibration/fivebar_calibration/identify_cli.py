@@ -3,7 +3,7 @@
     identify --input sweep.csv|BAG [--method nlr|iterative|both]
              [--params home|home+lengths|extended] [--mode displacement|absolute]
              [--nominal FILE] [--json] [--robust] [--unweighted] [--solver gn|lm|trf]
-             [--kfold K] [--namespace NS] [--settle S]
+             [--kfold K] [--namespace NS] [--settle S] [--keep-drift]
              [--export ros2_control|cia402|kinematics [--output PATH]
               [--counts-per-revolution N]]
 
@@ -15,6 +15,11 @@ arrival). ``--export`` writes the identified calibration in one of the ``exports
 ``--output`` (atomically; the report is printed as usual) or, without it, to stdout instead of
 the report; the CiA 402 export needs the encoder's counts per revolution (the file's
 ``counts_per_revolution`` line, a run's bag, or ``--counts-per-revolution``).
+
+A sweep made with sweep practice (``approach``, ``passes``, ``drift_correction``: the
+PRACTICE_COLUMNS of ``sweep_csv``) is fitted as the node fitted it: the drift measured at the
+reference visits removed (``--keep-drift``: not), the readings of each point averaged; its
+drift, reversal error and pass-to-pass spread are printed (``sweep_practice`` in the JSON).
 
 Prints a table for people (mm, um, deg) or, with ``--json``, one JSON object (SI). Flags
 override the file's meta lines: ``--params`` defaults to the file's ``# param_set:`` line (the
@@ -44,7 +49,7 @@ from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import measurement as meas_eq
 from fivebar_interfaces_py import names
 
-from . import bag_read, exports, persist
+from . import bag_read, exports, persist, run_record
 from .cli_args import split_args
 from .identification import facade, methods, param_sets, validation
 from .sweep_csv import Sweep, SweepFileError, read_sweep
@@ -85,6 +90,9 @@ def _parser() -> argparse.ArgumentParser:
                    help='ignore the std column (equal weights)')
     p.add_argument('--solver', choices=('gn', 'lm', 'trf'), default='gn',
                    help='regression solver (default: gn, Gauss-Newton)')
+    p.add_argument('--keep-drift', action='store_true',
+                   help='a sweep with drift reference visits: fit the raw readings, without '
+                        'removing the drift measured at the reference point')
     p.add_argument('--kfold', type=int, metavar='K',
                    help='also report K-fold cross-validated (held-out) errors')
     p.add_argument('--namespace', metavar='NS',
@@ -185,7 +193,31 @@ def _stats_line(label: str, st: dict) -> str:
             f'{st["variance"] * 1e6:12.4g} {st["rms"] * 1e3:10.5f}')
 
 
-def human(rep: facade.IdentificationReport, path: str, kf=None) -> str:
+def practice_lines(practice: dict | None) -> list[str]:
+    """The sweep practice of a sweep (drift, reversal, pass-to-pass spread), for people."""
+    if not practice:
+        return []
+    out = [f'  sweep practice: {practice["readings"]} readings of {practice["points"]} points, '
+           f'{practice["passes"]} pass(es), {practice["reference_visits"]} reference visits']
+    drift = practice.get('drift')
+    if drift:
+        rate = ', '.join(f'{v * 1e6:.4g}' for v in drift['rate'])
+        total = ', '.join(f'{v * 1e6:.4g}' for v in drift['total'])
+        out.append(f'  drift at the reference: {total} um over {drift["span"]:.4g} s (rate '
+                   f'{rate} um/s), ' + ('removed' if drift['removed'] else 'kept (--keep-drift)'))
+    rev = practice.get('reversal')
+    if rev:
+        out.append(f'  reversal error: mean {rev["mean"] * 1e6:.4g} um, max '
+                   f'{rev["max"] * 1e6:.4g} um over {len(rev["points"])} points')
+    spread = practice.get('repeatability')
+    if spread:
+        out.append(f'  pass-to-pass spread: rms {spread["rms"] * 1e6:.4g} um, max '
+                   f'{spread["max"] * 1e6:.4g} um')
+    return out + ['']
+
+
+def human(rep: facade.IdentificationReport, path: str, kf=None,
+          sweep_practice: dict | None = None) -> str:
     out = [f'{PROG}: {path}: {rep.n_points} points, {rep.mode} mode, parameters '
            f'{rep.param_set}, weighting {rep.weighting or "-"}',
            f'nominal home {rep.nominal.theta10:.6f}, {rep.nominal.theta20:.6f} rad; '
@@ -218,6 +250,7 @@ def human(rep: facade.IdentificationReport, path: str, kf=None) -> str:
     out.append('')
     out.append(f'  {"position error (mm)":22s} {"mean":>10s} {"max":>10s} {"var (mm^2)":>12s} '
                f'{"rms":>10s}')
+    out += practice_lines(sweep_practice)
     out.append(_stats_line('before', rep.before))
     for name, m in rep.methods.items():
         out.append(_stats_line(f'after {name}', m.after))
@@ -244,8 +277,11 @@ def advice(rep: facade.IdentificationReport) -> list[str]:
     out = []
     ad = rep.adequacy
     if ad is not None and not ad.adequate:
-        out.append(ad.text + (f'; try --params {ad.suggested_param_set}'
-                              if ad.suggested_param_set else ''))
+        again = {k: f"re-measure with the calibration node's {v}"
+                 for k, v in run_record.REMEDY_FLAGS.items()}
+        out.append(ad.text + run_record.remedies(ad.causes, again)
+                   + (f'; try --params {ad.suggested_param_set}'
+                      if ad.suggested_param_set else ''))
     info = rep.identifiability
     if not rep.success and info is not None and info.suggested_param_set:
         out.append(f'the points cannot identify {rep.param_set}; try --params '
@@ -280,9 +316,10 @@ def _run(args):
     nominal = load_nominal(args.nominal) if args.nominal else None
     if bag_read.is_bag(args.input):
         sweep = bag_read.read_bag(args.input, mode=args.mode, nominal=nominal,
-                                  namespace=args.namespace, settle=args.settle)
+                                  namespace=args.namespace, settle=args.settle,
+                                  keep_drift=args.keep_drift)
     else:
-        sweep = read_sweep(args.input)
+        sweep = read_sweep(args.input, keep_drift=args.keep_drift)
     for note in [sweep.meta.get('torn_row'), *sweep.meta.get('bag_notes', [])]:
         if note:
             _warn(f'{args.input}: {note}')
@@ -294,7 +331,7 @@ def _run(args):
     rep = facade.identify(sweep, **kwargs)
     kf = validation.kfold(sweep, k=args.kfold, **kwargs) if args.kfold and rep.success else None
     text = _export(args, rep, sweep, nominal or sweep.nominal, mode) if args.export else None
-    return rep, kf, text
+    return rep, kf, text, sweep.practice
 
 
 def _export(args, rep: facade.IdentificationReport, sweep: Sweep,
@@ -311,7 +348,8 @@ def _export(args, rep: facade.IdentificationReport, sweep: Sweep,
     cpr = args.counts_per_revolution or meta.get('counts_per_revolution')
     cal = exports.Calibration.of(rep.driver_parameters(), nominal, robot,
                                  f'{sensor} ({mode} mode)', str(meta.get('created', '')),
-                                 int(cpr) if cpr else None, args.method, rep.param_set)
+                                 int(cpr) if cpr else None, args.method, rep.param_set,
+                                 str(meta.get('robot_id', '')))
     try:
         text = exports.export_text(args.export, cal)
     except ValueError as exc:
@@ -330,7 +368,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args_list, _ = split_args(sys.argv[1:] if argv is None else argv)
     try:
         args = _parser().parse_args(args_list)
-        rep, kf, text = _run(args)
+        rep, kf, text, practice = _run(args)
     except (UsageError, SweepFileError) as exc:
         print(f'{PROG}: error: {exc}', file=sys.stderr)
         return 2
@@ -353,9 +391,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             d['validation'] = kf.to_dict()
         if text is not None:
             d['export'] = {'format': args.export, 'path': args.output}
+        if practice is not None:
+            d['sweep_practice'] = practice
         print(json.dumps(d, allow_nan=False))
     else:
-        print(human(rep, args.input, kf))
+        print(human(rep, args.input, kf, practice))
         if text is not None:
             print(f'exported ({args.export}): {args.output}')
     return 0 if rep.success else 1

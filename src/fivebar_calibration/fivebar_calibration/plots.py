@@ -14,9 +14,11 @@ import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 MM = 1e3
+UM = 1e6
 
 
 def _as_grid(points: np.ndarray, values: np.ndarray):
@@ -100,6 +102,71 @@ def residual_vectors(path: Path | str, points: np.ndarray, before: np.ndarray,
         ax.set_ylabel('y (mm)')
         ax.set_aspect('equal')
     return _save(fig, path)
+
+
+def predicted_accuracy(path: Path | str, xs: np.ndarray, ys: np.ndarray,
+                       panels: Sequence[tuple[str, np.ndarray]], outline: np.ndarray,
+                       sweep_points: np.ndarray, zero_point: np.ndarray | None = None,
+                       title: str = 'predicted 95 % position uncertainty') -> Path:
+    """Maps of a predicted 95 % radius (ny, nx) m over a lattice xs (nx,), ys (ny,) m, NaN off
+    the workspace; one panel per (label, values). ``outline`` (V, 2) m: the calibrated region,
+    drawn over each panel with the sweep points (N, 2) m and the zero point (2,) m."""
+    finite = np.concatenate([v[np.isfinite(v) & (v > 0)] for _, v in panels])
+    # the 1st percentile: the relative radius goes to 0 at the zero point itself
+    lo = float(np.percentile(finite, 1)) * UM if finite.size else 1e-3
+    hi = float(finite.max()) * UM if finite.size else 1.0
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.4 * len(panels), 5.6), squeeze=False,
+                             constrained_layout=True)
+    for ax, (label, values) in zip(axes[0], panels, strict=True):
+        z = np.ma.masked_invalid(np.asarray(values, dtype=float) * UM)
+        art = ax.pcolormesh(xs * MM, ys * MM, z, shading='nearest', cmap='viridis',
+                            norm=LogNorm(vmin=lo, vmax=max(hi, lo * 1.01)))
+        levels = [v for v in (1, 2, 5, 10, 20, 50, 100, 200, 500) if lo < v < hi]
+        if levels:
+            cs = ax.contour(xs * MM, ys * MM, z, levels=levels, colors='w', linewidths=0.6)
+            ax.clabel(cs, fmt='%g µm', fontsize=7)
+        ax.plot(outline[:, 0] * MM, outline[:, 1] * MM, color='r', lw=1.4,
+                label='calibrated region')
+        ax.scatter(sweep_points[:, 0] * MM, sweep_points[:, 1] * MM, s=4, color='r')
+        if zero_point is not None:
+            ax.plot(zero_point[0] * MM, zero_point[1] * MM, marker='+', color='k', ms=10,
+                    label='zero point (home)')
+        off = np.ma.getmaskarray(z)
+        cols, rows = np.flatnonzero(~off.all(axis=0)), np.flatnonzero(~off.all(axis=1))
+        if cols.size and rows.size:   # the lattice spans every pose; show the reachable part
+            pad = 5.0
+            ax.set_xlim(xs[cols[0]] * MM - pad, xs[cols[-1]] * MM + pad)
+            ax.set_ylim(ys[rows[0]] * MM - pad, ys[rows[-1]] * MM + pad)
+        ax.set_title(label)
+        ax.set_xlabel('x (mm)')
+        ax.set_ylabel('y (mm)')
+        ax.set_aspect('equal')
+        ax.legend(loc='lower right', fontsize=8)
+        fig.colorbar(art, ax=ax, label='95 % radius (µm)')
+    fig.suptitle(title)
+    return _save(fig, path)
+
+
+def accuracy_map(path: Path | str, amap) -> Path:
+    """The PNG of an ``identification.prediction.AccuracyMap``: absolute, and relative to the
+    zero point when it has those figures, each panel titled with its region/workspace means."""
+    from fivebar_calibration.identification.prediction import hull_outline
+    fig = amap.summary()
+
+    def label(what: str, figs: dict) -> str:
+        reg, ws = figs['sweep_region'], figs['workspace']
+        return (f'{what}\nmean {reg["mean"] * UM:.3g} µm in the calibrated region, '
+                f'{ws["mean"] * UM:.3g} µm\nover the workspace (max {reg["max"] * UM:.3g} / '
+                f'{ws["max"] * UM:.3g} µm)')
+
+    panels = [(label('absolute (fivebar_base)', fig), amap.radius)]
+    if amap.relative is not None:
+        panels.append((label('relative to the zero point', fig['relative_to_zero_point']),
+                       amap.relative))
+    return predicted_accuracy(path, amap.space.xs, amap.space.ys, panels,
+                              hull_outline(amap.region), amap.region, amap.zero_point,
+                              f'predicted 95 % position uncertainty after calibration '
+                              f'({", ".join(amap.names)})')
 
 
 def _save(fig, path: Path | str) -> Path:

@@ -12,7 +12,9 @@ A run (``Procedure.run``):
    answer, given through ``on_prepared``);
 2. homing, then zeroing the sensor at home (and, in displacement mode, a reading of 0 there);
 3. sweeping: per point command home_position + ΔQ_d (paper eq. 7), wait at rest, settle,
-   average the samples, append the row to the sweep CSV at once (flushed and fsynced);
+   average the samples, append the row to the sweep CSV at once (flushed and fsynced); with
+   sweep practice (``approach``, ``passes``, ``drift_correction``) each measurement of
+   ``sweep_plan.schedule`` in turn, after its pre-travel move;
 4. verify_before: the held-out points through the driver's own model (``target_pose``);
 5. identifying, from the file as the offline tool would;
 6. adopting: all the values at once (``set_geometry``), read back, seen in the driver's status;
@@ -43,7 +45,16 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from fivebar_calibration import persist, recording, run_record, sampling, sweep_plan
+from fivebar_calibration import (
+    adoption,
+    persist,
+    recording,
+    run_record,
+    sampling,
+    sweep_csv,
+    sweep_plan,
+)
+from fivebar_calibration import rig_rules as rules
 from fivebar_calibration import settings as cfg
 from fivebar_calibration.rig_port import (
     ADOPTING,
@@ -76,6 +87,10 @@ from fivebar_interfaces_py.kinematics import FiveBarParams
 ZERO_CHECK = 1e-4
 #: Times a point is sampled again when its reading did not follow the robot.
 FOLLOW_RETRIES = 2
+#: Steps (m) between measured points shorter than this cannot show a lagging sensor (a drift
+#: or the reversal moves the reading as much): not judged (a reference visit right after the
+#: zero check, the second arrival of a bidirectional pair).
+FOLLOW_MIN_STEP = 1e-5
 #: Wall time (s) the homing and zeroing add to the ETA before the first point is measured.
 ETA_OVERHEAD = 1.0
 
@@ -101,6 +116,8 @@ class Run:
     eta: float = math.nan
     rig: RigInfo | None = None
     plan: sweep_plan.SweepPlan | None = None
+    visits: list = field(default_factory=list)   # the sweep's measurements (sweep_plan.Visit)
+    references: list = field(default_factory=list)   # (q, reading) of each drift reference visit
     out_dir: Path | None = None
     run_dir: Path | None = None
     moved: bool = False
@@ -191,6 +208,7 @@ class Procedure:
         self._on_prepared = on_prepared or (lambda _run: None)
         self._on_identified = on_identified or (lambda _values: None)
         self.rec = recording.SafeRecorder(recorder or recording.NullRecorder(), self._warn)
+        self._pair_start: tuple | None = None   # last reading before a bidirectional pair
         s = run.settings
         self.waits = Waits(run.cancel, s.discovery_timeout, s.service_timeout, s.home_timeout,
                            s.point_timeout, s.sample_timeout)
@@ -249,8 +267,10 @@ class Procedure:
             run.answer = (False, str(exc))
             raise RefusedError(str(exc)) from None
         n_verify = run.planned.verify_points.shape[0] if run.settings.adopt else 0
+        practice = run.settings.practice().describe()
+        how = '' if practice == sweep_plan.DIRECT else f'; {practice}'
         run.answer = (True, f'started run {run.stamp}: {run.planned.size} points '
-                            f'({run.planned.description}), {n_verify} held-out points; '
+                            f'({run.planned.description}{how}), {n_verify} held-out points; '
                             f'output {run.run_dir}')
         self._log('info', run.answer[1])
         self._on_prepared(run)
@@ -273,7 +293,13 @@ class Procedure:
         if reason:
             raise RefusedError(reason)
         run.plan = plan
-        run.total = plan.size + (2 * plan.verify_points.shape[0] if s.adopt else 0)
+        try:
+            run.visits = sweep_plan.checked_schedule(plan, s.practice(), rig.nominal, rig.margin,
+                                                     rig.home, rig.lower, rig.upper)
+        except sweep_plan.PlanError as exc:
+            raise RefusedError(str(exc)) from None
+        run.total = len(run.visits) + (2 * sweep_plan.verification_count(
+            plan.verify_points.shape[0], s.practice()) if s.adopt else 0)
         self.port.check_free()
         try:
             run.out_dir = persist.output_dir(s.output_dir, self.namespace)
@@ -281,8 +307,11 @@ class Procedure:
         except OSError as exc:
             raise RefusedError(f'cannot write to the output folder {run.out_dir}: '
                                f'{exc.strerror or exc}') from None
-        run.timing['budget_per_point'] = _budget_per_point(s, rig, plan)
+        run.timing['budget_per_point'] = _budget_per_point(s, rig, run.visits)
         run.update_eta()
+        reason = run_record.lease_problem(run)
+        if reason:
+            raise RefusedError(reason)
         self.port.expect_geometry(rig.geometry())
 
     # -- the run's stages ----------------------------------------------------------------------
@@ -305,12 +334,14 @@ class Procedure:
                                     rep.params)
         if len(after):
             self.port.confirm_no_break()
-        run.result['verification'] = run_record.verification(run, verify, before, after, rep)
+        adoption.confirm(self.port, run, self._log)
+        arrivals = np.repeat(verify, len(s.practice().directions()), axis=0)
+        run.result['verification'] = run_record.verification(run, arrivals, before, after, rep)
         run.result['message'] = run_record.summary(run, values)
         self._persist(values, sweep, rep)
 
     def _home(self) -> None:
-        run, s = self.run, self.run.settings
+        run, s, rig = self.run, self.run.settings, self.run.described
         t0 = time.monotonic()
         self._progress(HOMING, f'homing {run.described.driver}')
         run.moved = True
@@ -318,14 +349,23 @@ class Procedure:
         run.result['homing'] = answer
         if 'WARNING' in answer or 'risk' in answer:
             run.warnings.append(f'homing: {answer}')
-        self.port.wait_at_rest(run.described.home, self._tol(), s.point_timeout,
-                               'the driver at rest at home after homing')
+        d0 = self.port.switch_to_home_index()   # d1 - slip * P: to home_position's index
+        run.result['switch_to_index'] = [float(x) for x in d0]   # d0 of the record (rad)
+        warning = rules.slip_warning(d0, rig)
+        if warning:
+            self._warn(warning)
+        q = self.port.wait_at_rest(rig.home, self._tol(), s.point_timeout,
+                                   'the driver at rest at home after homing', rig.index_period)
+        if rules.rest_offset(q, rig.home) > self._tol():   # a corrected index slip: n P off
+            self.port.move(rig.home, None, rig.home, self._tol(),
+                           time.monotonic() + s.point_timeout, 'home_position')
         run.timing['homing_s'] = time.monotonic() - t0
 
     def _zero(self) -> None:
         """Zero the sensor at home once the robot settled and the sensor caught up."""
         run, s = self.run, self.run.settings
         self._progress(ZEROING, f'zeroing {run.described.sensor} at home')
+        self._approach_home()
         self.port.pause(self._settle_wall())
         run.result['zeroing'] = f'zero epoch {self.port.zero()}'
         self.rec.diagnostics(self._sensor_status())
@@ -342,29 +382,39 @@ class Procedure:
         run.last_reading = (np.zeros(2), check.mean.copy())   # the first step is checked
 
     def _sweep(self) -> tuple[list, Path]:
-        """Measure every planned point; each row on disk as soon as it is measured."""
+        """Measure every planned point (each pass, arrival direction and reference visit of
+        the sweep practice: ``run.visits``); each reading on disk as soon as it is measured."""
         run, rig, plan = self.run, self.run.described, self.run.planned
+        practice = run.settings.practice()
         csv_path = run.folder / persist.SWEEP_FILE
         meta = run_record.csv_meta(run)
+        if practice.active:
+            meta.update(_practice_meta(practice))
         run.result.setdefault('files', {})['sweep_csv'] = str(csv_path)
-        self.rec.sweep_meta(run_record.sweep_meta(run, meta))
-        writer = SweepWriter(csv_path, meta)
+        reference = _reference_target(practice, rig.nominal)
+        self.rec.sweep_meta({**run_record.sweep_meta(run, meta), **(sweep_plan.visit_record(
+            run.visits, reference) if practice.active else {})})
+        writer = SweepWriter(csv_path, meta, practice.active)
         rows_out = persist.BackgroundAppender(self._appender(writer))
         t0, recording0 = time.monotonic(), self.rec.seconds
-        targets = plan.joint_targets(rig.home)
-        rows = []
+        rows, t_first = list[tuple](), None
         try:
-            for k in range(plan.size):
-                self._progress(SWEEPING, run.point_text(f'sweep point {k + 1} of {plan.size}'),
+            for v in run.visits:
+                self._progress(SWEEPING, run.point_text(_visit_text(v, plan.size, practice)),
                                throttle=True)
-                q, reading = self._measure(f'point {k}', targets[k], None, targets[k],
-                                           rig.model)
+                label = f'reference visit {v.index}' if v.reference else f'point {v.index}'
+                q, reading = self._approached(label, v.direction, v.pre, v.joints, None,
+                                              v.joints, rig.model)
+                t = _reading_time(reading)
+                t_first = t if t_first is None else t_first
+                extra = (v.pass_no, v.direction, int(v.reference), t - t_first) \
+                    if practice.active else ()
                 try:
-                    rows_out.put(k, plan.points[k], q - rig.home, reading.mean, reading.std,
-                                 reading.n)
+                    rows_out.put(v.index, reference if v.reference else plan.points[v.index],
+                                 q - rig.home, reading.mean, reading.std, reading.n, *extra)
                 except (OSError, ValueError) as exc:
                     raise RunError(f'cannot write the sweep file {csv_path}: {exc}') from None
-                rows.append((q, reading))
+                (run.references if v.reference else rows).append((q, reading))
                 self.run.count_point()
         finally:
             try:
@@ -379,6 +429,34 @@ class Procedure:
         run.result['_rows_std'] = np.sqrt(np.mean(std ** 2, axis=0)).tolist() if rows else None
         return rows, csv_path
 
+    def _approach_home(self) -> None:
+        """Reach home along +direction before zeroing (not direct, or the drift removed): the
+        zero has the backlash on the side of every arrival along it, reference visits too."""
+        s = self.run.settings
+        practice, home = s.practice(), self.run.described.home
+        pre = practice.pre_move(home, practice.reference_direction)
+        if pre is None:
+            return
+        deadline = time.monotonic() + s.point_timeout
+        self.port.move(pre, None, pre, self._tol(), deadline, 'home (pre-travel)')
+        self.port.move(home, None, home, self._tol(), deadline, 'home')
+
+    def _approached(self, label: str, direction: int, pre: np.ndarray | None,
+                    joints: np.ndarray | None, pose: np.ndarray | None, expected_q: np.ndarray,
+                    model: FiveBarParams) -> tuple[np.ndarray, sampling.Reading]:
+        """``_measure`` after the pre-travel move (not measured nor recorded). A pair's second
+        arrival is checked from the reading before the pair (its step is the reversal)."""
+        if direction == -1:
+            self.run.last_reading = self._pair_start
+        else:
+            self._pair_start = self.run.last_reading
+        if pre is not None:
+            self.port.check_faults(label)
+            self.port.move(pre, None, pre, self._tol(),
+                           time.monotonic() + self.run.settings.point_timeout,
+                           f'{label} (pre-travel)')
+        return self._measure(label, joints, pose, expected_q, model)
+
     def _appender(self, writer: SweepWriter) -> Callable[..., None]:
         def append(*row: Any) -> None:
             writer.append(*row)
@@ -387,28 +465,29 @@ class Procedure:
 
     def _verify_points(self, state: str, text: str, points: np.ndarray,
                        model: FiveBarParams) -> list:
-        """Measure held-out points commanded as poses through the driver's model."""
+        """Held-out points commanded as poses through the driver's model, approached as the
+        sweep's (``sweep_plan.verification_visits``); drift-corrected (``_drift_free``)."""
         if not points.shape[0]:
             return []
         self._progress(state, text)
-        t0, out = time.monotonic(), []
-        for k, p in enumerate(points):
-            res = kinematics.inverse(p, model, 0.0)
-            if not res.ok:
-                raise RunError(f'held-out point {k} ({p[0]:.6f}, {p[1]:.6f}) m is '
-                               f"{kinematics.STATUS_TEXT[int(res.status)]} for the driver's "
-                               'model')
-            self._progress(state, self.run.point_text(f'held-out point {k + 1} of '
-                                                      f'{points.shape[0]}'), throttle=True)
-            out.append(self._measure(f'held-out point {k}', None, p, res.values, model))
+        t0, out = time.monotonic(), list[tuple]()
+        for v in _verification_visits(self.run, points, model):
+            label, shown = _verify_text(v, points.shape[0])
+            if v.direction >= 0:   # a held-out point's progress line covers both arrivals
+                self._progress(state, self.run.point_text(shown), throttle=True)
+            (self.run.references if v.reference else out).append(self._approached(
+                label, v.direction, v.pre, v.joints if v.pose is None else None, v.pose,
+                v.joints, model))
             self.run.count_point()
         self.run.timing[f'{state}_s'] = time.monotonic() - t0
-        return out
+        return _drift_free(self.run, state, out)
 
     def _identify(self, csv_path: Path):
         run, s = self.run, self.run.settings
         self._progress(IDENTIFYING, f'identifying ({s.method}, {s.param_set})')
         rep, sweep = run_record.identify_sweep(run, csv_path, self._log)
+        if sweep.practice is not None:   # drift, reversal errors, pass-to-pass spread
+            run.result['sweep_practice'] = sweep.practice
         self._on_identified(rep.driver_parameters())
         run.result.update(run_record.identification(rep))
         warning = run_record.adequacy_warning(rep)
@@ -419,28 +498,11 @@ class Procedure:
         return rep, sweep
 
     def _adopt(self, values: dict[str, list[float]]) -> None:
-        """Set the result on the driver atomically, read it back, see it in its status."""
-        run, s = self.run, self.run.settings
-        if not s.adopt:
-            return
-        self._progress(ADOPTING, f'setting the calibration on {run.described.driver}')
-        self.port.wait_at_rest(None, self._tol(), s.point_timeout,
-                               'the driver at rest before adoption')
-        self.port.check_faults('adoption')
-        self.port.expect_geometry(None)   # the status changes with the write
-        reason = self.port.set_geometry(values)
-        if reason:
-            raise RunError(f'driver refused the calibration: {reason}')
-        run.adopted = True
-        got = self.port.read_geometry(list(values))
-        for n, v in values.items():
-            if len(got.get(n, [])) != len(v) or not np.allclose(got.get(n, []), v, rtol=0.0,
-                                                                 atol=1e-15):
-                raise RunError(f'the driver reports {n} = {got.get(n)} after adopting {v}')
-        self.port.expect_geometry(got)
-        self.port.wait_geometry_shown(got)
-        self._log('info', f'adopted by {run.described.driver}: ' + ', '.join(
-            f'{n} = {v}' for n, v in values.items() if v))
+        """Set the result on the driver (``adoption.adopt``)."""
+        run = self.run
+        if run.settings.adopt:
+            self._progress(ADOPTING, f'setting the calibration on {run.described.driver}')
+            adoption.adopt(self.port, run, values, self._tol(), self._log)
 
     def _persist(self, values: dict, sweep, rep) -> None:
         """Write everything and end the run; from here on a cancel no longer stops it."""
@@ -531,7 +593,7 @@ class Procedure:
         if run.moved:
             self.port.stop()
         if run.adopted:
-            message += self._roll_back()
+            message += adoption.roll_back(self.port, run, self.waits)
         run.rejected_messages = self._rejected_messages()
         run_record.note_rejections(run, self._log)
         self._end(state, message, False)
@@ -547,27 +609,6 @@ class Procedure:
             return self.port.sensor_status()
         except Exception:  # the recording's bonus: never a reason to fail
             return None
-
-    def _roll_back(self) -> str:
-        """Give the driver back its previous values; text to append to the reason."""
-        run = self.run
-        plain = dataclasses.replace(self.waits, cancel=threading.Event())   # must run
-        try:
-            self.port.open(plain)
-            self.port.expect_geometry(None)
-            try:
-                self.port.wait_at_rest(None, math.inf, run.settings.point_timeout,
-                                       'the driver at rest before the rollback')
-            except RunError:
-                pass   # the write is refused while moving, with its reason, below
-            reason = self.port.set_geometry(run.described.geometry())
-        except RunError as exc:
-            reason = str(exc)
-        if reason:
-            return f'; ROLLBACK FAILED ({reason}): the driver may keep the new parameters'
-        run.adopted = False
-        run.rolled_back = True
-        return "; the driver's previous parameters were restored (rolled back)"
 
     def _end(self, state: str, message: str, success: bool,
              plots: dict[str, str] | None = None) -> None:
@@ -601,15 +642,96 @@ class Procedure:
         self.rec.close()
 
 
-def _budget_per_point(s: cfg.Settings, rig: RigInfo, plan: sweep_plan.SweepPlan) -> float | None:
-    """Wall time (s) one point should take: move, settle and sampling dwell."""
-    if not (rig.max_velocity and rig.max_acceleration and plan.size):
+def _budget_per_point(s: cfg.Settings, rig: RigInfo, visits: list) -> float | None:
+    """Wall time (s) one measurement should take: move (pre-travel moves included), settle
+    and sampling dwell."""
+    if not (rig.max_velocity and rig.max_acceleration and visits):
         return None
-    path = np.vstack([rig.home, plan.joint_targets(rig.home)])
+    path = sweep_plan.joint_path(visits, rig.home)
     budget = sweep_plan.physical_budget(path, rig.max_velocity, rig.max_acceleration,
                                         s.settle_time, 0.0)
     dwell = s.samples_per_point / rig.rate if rig.rate else 0.0
-    return budget['total'] / rig.time_scale / plan.size + dwell + s.sensor_latency
+    return budget['total'] / rig.time_scale / len(visits) + dwell + s.sensor_latency
+
+
+def _reading_time(reading: sampling.Reading) -> float:
+    """When a reading was taken (s): the mean of its samples' own stamps (the sensor's clock,
+    the one its drift runs on), else this process's monotonic clock now."""
+    t = sweep_csv.stamp_time(reading.stamps)
+    return time.monotonic() if t is None else t
+
+
+def _verification_visits(run: Run, points: np.ndarray,
+                         model: FiveBarParams) -> list[sweep_plan.Visit]:
+    """``sweep_plan.verification_visits`` of the run; RunError (one line) before motion."""
+    try:
+        return sweep_plan.verification_visits(points, model, run.settings.practice(),
+                                              run.described.nominal, run.described.margin)
+    except sweep_plan.PlanError as exc:
+        raise RunError(str(exc)) from None
+
+
+def _verify_text(v: sweep_plan.Visit, size: int) -> tuple[str, str]:
+    """(label, progress text) of a verification measurement."""
+    if v.reference:
+        text = f'reference visit {("before", "after")[v.index]} the held-out points'
+        return text, text
+    return f'held-out point {v.index}', f'held-out point {v.index + 1} of {size}'
+
+
+def _drift_free(run: Run, state: str, rows: list) -> list:
+    """The held-out readings ``rows`` [(q, reading)] of one verification with the drift removed
+    when drift correction is on, as the sweep's are (``sweep_csv.combine_readings``): the drift
+    seen at every reference visit so far (the sweep's and those around each verification),
+    interpolated in time at each reading. What was removed goes to the result
+    (``verification_drift``); readings without stamps are left as measured, and it says so."""
+    s = run.settings
+    if not (s.drift_correction and rows):
+        return rows
+    info = run.result.setdefault('verification_drift', {'method': sweep_csv.DRIFT_METHOD})
+    times = [sweep_csv.stamp_time(r.stamps) for _, r in run.references + rows]
+    if len(run.references) < 2 or any(t is None for t in times):
+        info[state] = {'removed': False, 'why': 'fewer than two reference visits or readings '
+                                                'without stamps: held-out readings as measured'}
+        return rows
+    t = np.array(times, dtype=float)
+    tr, order = t[:len(run.references)], np.argsort(t[:len(run.references)], kind='stable')
+    ref = np.array([r.mean for _, r in run.references])[order]
+    anchored = s.mode == 'displacement' and not len(s.practice().reference)
+    drift = sweep_csv.drift_at(tr[order], ref - (0.0 if anchored else ref[0]),
+                               t[len(run.references):])
+    size = np.linalg.norm(drift, axis=1)
+    info[state] = {'removed': True, 'reference_visits': len(run.references),
+                   'since': 'the zero' if anchored else 'the first visit',
+                   'at_readings_mean': float(np.mean(size)),
+                   'at_readings_max': float(np.max(size))}
+    return [(q, dataclasses.replace(r, mean=r.mean - d)) for (q, r), d in zip(rows, drift,
+                                                                              strict=True)]
+
+
+def _visit_text(v: sweep_plan.Visit, size: int, practice: sweep_plan.Practice) -> str:
+    what = (f'reference visit {v.index + 1} of {practice.passes + 1}' if v.reference
+            else f'sweep point {v.index + 1} of {size}')
+    if practice.passes > 1 and not v.reference:
+        what += f', pass {v.pass_no} of {practice.passes}'
+    if practice.approach == sweep_plan.BIDIRECTIONAL and not v.reference:
+        what += ', arriving ' + ('along' if v.direction > 0 else 'against') + ' the direction'
+    return what
+
+
+def _practice_meta(practice: sweep_plan.Practice) -> dict[str, Any]:
+    """The sweep CSV's meta lines of the sweep practice (read back as text)."""
+    return {'approach': practice.approach, 'pre_travel': repr(float(practice.pre_travel)),
+            'approach_direction': ', '.join(f'{v:g}' for v in practice.sign),
+            'passes': practice.passes, 'drift_correction': str(practice.drift_correction).lower(),
+            'drift_reference': ', '.join(repr(float(v)) for v in practice.reference) or 'home'}
+
+
+def _reference_target(practice: sweep_plan.Practice, nominal: FiveBarParams) -> np.ndarray:
+    """The drift reference's base-frame point (m) in the sweep CSV: given, or the home point."""
+    if len(practice.reference):
+        return np.asarray(practice.reference, dtype=float)
+    return kinematics.home_point(nominal)
 
 
 def _not_following(last: tuple | None, model: FiveBarParams, q: np.ndarray,
@@ -619,7 +741,10 @@ def _not_following(last: tuple | None, model: FiveBarParams, q: np.ndarray,
         return None
     # joint increments from the home index: the believed angles change with an adoption
     prev_dq, prev_mean = last
-    step = kinematics.forward(model.home + np.vstack([prev_dq, q - model.home]), model).values
+    step = kinematics.forward(model.home + np.vstack([prev_dq, q - model.home]), model,
+                              classify=False).values   # the end points only
+    if float(np.linalg.norm(step[1] - step[0])) < FOLLOW_MIN_STEP:
+        return None
     sigma = float(np.max(reading.std)) / math.sqrt(max(reading.n, 1)) + 1e-9
     return sampling.follows(step[1] - step[0], reading.mean - prev_mean, sigma)
 

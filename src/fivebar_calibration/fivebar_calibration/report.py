@@ -23,8 +23,8 @@ from fivebar_interfaces_py import measurement
 from fivebar_interfaces_py.kinematics import FiveBarParams
 
 __all__ = ['error_stats', 'markdown', 'measured_positions', 'parameter_rows',
-           'predicted_readings', 'prediction_errors', 'table_rows', 'table_text',
-           'verification_lines']
+           'predicted_readings', 'prediction_errors', 'prediction_lines', 'table_rows',
+           'table_text', 'verification_lines']
 
 MM = 1e3
 UM = 1e6
@@ -142,6 +142,94 @@ def verification_lines(result: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+#: The bench that measures how far the prediction is off on a robot with errors outside the
+#: model, and what it measured on the ``paper_realistic`` simulation (seed 0, 100 calibrations
+#: x 20 held-out poses; spread over blocks of 20 seeds in the README): held-out 95th-percentile
+#: error / predicted 95 % radius ("radius") and the scale the 95 % ellipse needs to hold 95 %
+#: of the errors ("ellipse"). Cited, measured figures, not tuned ones.
+OPTIMISM_BENCH = 'python bench/bench_prediction_coverage.py --simulator paper_realistic'
+OPTIMISM_PAPER_REALISTIC = {'relative_to_zero_point': {'radius': 2.54, 'ellipse': 3.33},
+                            'absolute': {'radius': 0.31, 'ellipse': 0.70}}
+
+
+def prediction_caveat(adequate: bool | None) -> str:
+    """What the predicted accuracy assumes, and, when the chi-square verdict is 'inadequate'
+    (``adequate`` False), that it is optimistic, with the factor measured on paper_realistic."""
+    text = ('the prediction assumes the model is adequate: it covers the measurement noise '
+            'only, not errors outside the model (backlash, pin clearance, thermal growth)')
+    if adequate is not False:
+        return text + '.'
+    rel, ab = (OPTIMISM_PAPER_REALISTIC[k] for k in ('relative_to_zero_point', 'absolute'))
+    return (f'{text}. The chi-square test says the model is inadequate, so the prediction is '
+            f'optimistic: on the paper_realistic simulation the figures relative to the zero '
+            f'point were optimistic by {rel["radius"]:.1f} x (held-out 95th-percentile error / '
+            f'predicted 95 % radius; the 95 % ellipse had to grow {rel["ellipse"]:.1f} x to hold '
+            f'95 %). The absolute figures held the errors there ({ab["radius"]:.2f} x) only '
+            f'because the inflated residual scale widens the poorly observed home offsets, '
+            f'which is no bound either (measured by `{OPTIMISM_BENCH}`).')
+
+
+def prediction_lines(result: Mapping[str, Any]) -> list[str]:
+    """The predicted 95 % accuracy (result['predicted_accuracy'], m) in µm; [] without it."""
+    pred = result.get('predicted_accuracy') or {}
+    if not pred:
+        return []
+
+    def figures(part: Mapping[str, Any]) -> str:
+        reg, ws = part.get('sweep_region') or {}, part.get('workspace') or {}
+        return (f'calibrated region mean {_f(reg.get("mean"), UM, 2)} µm, max '
+                f'{_f(reg.get("max"), UM, 2)} µm; workspace ({ws.get("n", 0)} poses) mean '
+                f'{_f(ws.get("mean"), UM, 2)} µm, max {_f(ws.get("max"), UM, 2)} µm')
+
+    lines = ['predicted 95 % position uncertainty (from the identified covariance; errors '
+             'outside the model not included):', f'  absolute (corrected_pose): {figures(pred)}']
+    rel = pred.get('relative_to_zero_point')
+    if rel:
+        lines.append(f'  relative to the zero point: {figures(rel)}')
+    if pred.get('caveat'):
+        lines.append(f'  {pred["caveat"]}')
+    return lines
+
+
+def home_offset_rows(result: Mapping[str, Any]) -> list[list[str]]:
+    """Each home offset (identified - nominal home) in rad, deg and the drive's own terms:
+    encoder counts from the home index, whole index periods (nearest) + remainder in counts."""
+    off = result.get('home_offset') or {}
+    if not off:
+        return []
+    per = off.get('counts_per_index_period')
+    rows = [['motor', 'offset (rad)', 'offset (deg)', 'counts from the home index',
+             f'index periods + remainder (counts; {_f(per, 1.0, 0)} per index period)']]
+    for joint in ('motor_1', 'motor_2'):
+        o = off.get(joint)
+        if o:
+            rows.append([joint, _f(o['rad'], 1.0, 9), _f(math.degrees(o['rad']), 1.0, 6),
+                         str(o['counts']), f'{o["index_periods"]} {o["remainder_counts"]:+d}'])
+    return rows
+
+
+def record_lines(result: Mapping[str, Any]) -> list[str]:
+    """The calibration's identity and record (what the driver was given with the values)."""
+    rec = result.get('calibration_record') or {}
+    lines = [f'calibration id: {result["calibration_id"]}'] if result.get('calibration_id') \
+        else []
+    if rec.get('calibration_robot_id'):
+        lines.append(f'made on robot: {rec["calibration_robot_id"]}')
+    d0 = rec.get('calibration_switch_to_index')
+    if d0:
+        lines.append('switch-to-index at the calibration homing (d0): '
+                     + ', '.join(f'{math.degrees(v):.4f}' for v in d0) + ' deg')
+    region = rec.get('calibrated_region')
+    if region:
+        lines.append('calibrated region (fivebar_base): x ' + f'{_vec(region[:2], MM, 3)} mm, '
+                     f'y {_vec(region[2:], MM, 3)} mm')
+    lease = result.get('lease') or {}
+    if lease.get('requested_s'):
+        lines.append(f'adopted with a lease of {lease["requested_s"]:g} s: '
+                     + ('confirmed' if lease.get('confirmed') else 'NOT confirmed'))
+    return lines
+
+
 def table_text(result: Mapping[str, Any]) -> str:
     """Plain-text report: header line, Table III analogue, parameters, verification, files."""
     head = (f'fivebar calibration of {result.get("driver", "?")}: {result.get("points", 0)} points'
@@ -157,9 +245,15 @@ def table_text(result: Mapping[str, Any]) -> str:
                 _columns(table_rows(result))]
     if result.get('identified'):
         out += ['', 'identified values:', _columns(parameter_rows(result))]
-    ver = verification_lines(result)
+    offsets = home_offset_rows(result)
+    if offsets:
+        out += ['', "home offsets in the drive's terms:", _columns(offsets)]
+    ver = verification_lines(result) + prediction_lines(result)
     if ver:
         out += [''] + ver
+    record = record_lines(result)
+    if record:
+        out += [''] + record
     if result.get('adopted'):
         out += ['', f'adopted by {result.get("driver", "the driver")}']
     files = result.get('files') or {}
@@ -197,9 +291,18 @@ def markdown(result: Mapping[str, Any], plots: Mapping[str, str] | None = None) 
                 _md_table(table_rows(result))]
     if result.get('identified'):
         out += ['', '## Identified values', '', _md_table(parameter_rows(result))]
+    offsets = home_offset_rows(result)
+    if offsets:
+        out += ['', "## Home offsets in the drive's terms", '', _md_table(offsets)]
+    record = record_lines(result)
+    if record:
+        out += ['', '## Calibration record', ''] + [f'- {line}' for line in record]
     ver = verification_lines(result)
     if ver:
         out += ['', '## Verification', ''] + [line.strip() for line in ver]
+    pred = prediction_lines(result)
+    if pred:
+        out += ['', '## Predicted accuracy', '', pred[0]] + [f'- {ln.strip()}' for ln in pred[1:]]
     for title, path in (plots or {}).items():
         out += ['', f'## {title}', '', f'![{title}]({path})']
     return '\n'.join(out) + '\n'

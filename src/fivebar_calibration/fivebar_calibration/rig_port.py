@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -73,12 +73,37 @@ class RigInfo:
     rate: float | None = None            # sensor samples per second
     noise_sigma: list | None = None      # the sensor's stated noise per axis (m)
     publish_rate: float | None = None    # the driver's joint_states rate (Hz)
+    robot_id: str = ''                   # the driver's robot_id ('' unknown)
+    index_per_revolution: int = 64       # index pulses per revolution of the encoders
+    index_margin: float = 0.0            # the driver's index_margin (rad)
+    # the driver's calibration record before the run (only the parameters it has:
+    # rig_rules.RECORD_PARAMS); its calibration_lease there means it can lease an adoption
+    record: dict = field(default_factory=dict)
+
+    @property
+    def index_period(self) -> float:
+        """Angle between two index pulses (rad)."""
+        return 2.0 * math.pi / max(int(self.index_per_revolution), 1)
+
+    @property
+    def leases(self) -> bool:
+        """Whether the driver takes a lease on adoption (has calibration_lease)."""
+        return names.P_CALIBRATION_LEASE in self.record
 
     def geometry(self) -> dict[str, list[float]]:
         """The driver's geometry parameters as they were (the rollback values)."""
         return {names.P_HOME_POSITION: [float(v) for v in self.home],
                 names.P_LINK_LENGTHS: [float(v) for v in self.lengths],
                 names.P_LINK_LENGTHS_EXTENDED: [float(v) for v in self.extended]}
+
+    def previous(self) -> dict[str, Any]:
+        """What a rollback writes: the geometry and the calibration record as they were, and
+        no lease (a rollback carrying the old lease would start one: its expiry would put the
+        rejected calibration back)."""
+        out: dict[str, Any] = {**self.geometry(), **self.record}
+        if self.leases:
+            out[names.P_CALIBRATION_LEASE] = 0.0
+        return out
 
 
 @dataclass(frozen=True)
@@ -150,8 +175,10 @@ class RigPort(Protocol):
         ``time.monotonic()``)."""
 
     def wait_at_rest(self, target: np.ndarray | None, tol: float, timeout: float,
-                     label: str) -> np.ndarray:
-        """Wait until the robot rests (at ``target`` within ``tol`` when given)."""
+                     label: str, period: float = 0.0) -> np.ndarray:
+        """Wait until the robot rests (at ``target`` within ``tol`` when given; ``period`` >
+        0: or at ``target`` shifted by whole multiples of it, rad: the home a driver that
+        corrects an index slip believes after homing, ``rig_rules.rest_offset``)."""
 
     def resting(self, target: np.ndarray, tol: float) -> bool:
         """Whether the robot rests at ``target`` within ``tol`` right now."""
@@ -175,8 +202,22 @@ class RigPort(Protocol):
     def expect_geometry(self, geometry: dict[str, list[float]] | None) -> None:
         """From now on the driver must show these geometry values (None: do not check)."""
 
-    def set_geometry(self, values: dict[str, list[float]]) -> str | None:
-        """Set the driver's geometry parameters atomically; the refusal reason, or None."""
+    def set_geometry(self, values: dict[str, Any]) -> str | None:
+        """Set the driver's geometry parameters atomically, with the calibration record and
+        lease when given (str, float or list of floats each); the refusal reason, or None."""
+
+    def confirm_calibration(self) -> str | None:
+        """Confirm the leased adoption (the driver's ~/confirm_calibration); the refusal
+        reason, or None. RunError when the driver does not answer."""
+
+    def switch_to_index(self) -> np.ndarray:
+        """The switch-to-index distances (rad, per motor) the driver measured at the last
+        homing (its ~/status); NaN where it does not measure them."""
+
+    def switch_to_home_index(self) -> np.ndarray:
+        """The same distances to the index ``home_position`` refers to (rad, per motor): the
+        driver's ``switch_to_home_index`` (d1 - index_slip * P), ``switch_to_index`` from a
+        driver without it. What a calibration made now records (d0)."""
 
     def read_geometry(self, names_: list[str]) -> dict[str, list[float]]:
         """The driver's values of these geometry parameters now."""

@@ -10,7 +10,8 @@ the driver's geometry). ``ros_rig.RosRig`` applies them to what arrives over ROS
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+import re
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -24,7 +25,12 @@ GEOMETRY_NAMES = (names.P_HOME_POSITION, names.P_LINK_LENGTHS, names.P_LINK_LENG
 DRIVER_PARAMS = (*GEOMETRY_NAMES, names.P_NOMINAL_HOME, names.P_NOMINAL_LENGTHS,
                  names.P_JOINT_LOWER, names.P_JOINT_UPPER, names.P_SINGULARITY_MARGIN,
                  names.P_COUNTS_PER_REV, names.P_TIME_SCALE, names.P_MAX_VELOCITY,
-                 names.P_MAX_ACCELERATION, names.P_PUBLISH_RATE)
+                 names.P_MAX_ACCELERATION, names.P_PUBLISH_RATE, names.P_INDEX_PER_REV,
+                 names.P_INDEX_MARGIN, names.P_ROBOT_ID)
+#: The driver's calibration record (docs/CONTRACT.md): written with the geometry on adoption.
+RECORD_PARAMS = (names.P_CALIBRATION_ID, names.P_CALIBRATION_DATE,
+                 names.P_CALIBRATION_ROBOT_ID, names.P_CALIBRATION_SWITCH_TO_INDEX,
+                 names.P_CALIBRATED_REGION, names.P_CALIBRATION_LEASE)
 #: The sensor parameters a run reads before it moves.
 SENSOR_PARAMS = (names.P_MODE, names.P_RATE)
 #: The driver's geometry parameters and the ~/status keys that show them.
@@ -52,7 +58,11 @@ def rig_info(driver: str, sensor: str, d: Mapping[str, Any], i: Mapping[str, Any
         time_scale=float(d.get(names.P_TIME_SCALE, 1.0)),
         max_velocity=d.get(names.P_MAX_VELOCITY),
         max_acceleration=d.get(names.P_MAX_ACCELERATION), rate=i.get(names.P_RATE),
-        noise_sigma=noise_sigma, publish_rate=d.get(names.P_PUBLISH_RATE))
+        noise_sigma=noise_sigma, publish_rate=d.get(names.P_PUBLISH_RATE),
+        robot_id=str(d.get(names.P_ROBOT_ID, '')),
+        index_per_revolution=int(d.get(names.P_INDEX_PER_REV, 64)),
+        index_margin=float(d.get(names.P_INDEX_MARGIN, 0.0)),
+        record={n: d[n] for n in RECORD_PARAMS if n in d})
 
 
 def noise_sigma(values: Mapping[str, str] | None) -> list[float] | None:
@@ -104,3 +114,94 @@ def geometry_fault(expected: Mapping[str, list[float]] | None,
     return RunError(f'the parameters of {driver} changed during the run at {label} '
                     f'({changed}; another client wrote them): the joint increments would mix '
                     'two models; calibration stopped')
+
+
+def status_switch_to_index(values: Mapping[str, str] | None,
+                           key: str = names.DRIVER_KEY_SWITCH_TO_INDEX) -> np.ndarray:
+    """The switch-to-index distances (rad) ~/status shows under ``key``; NaN where it shows
+    none."""
+    try:
+        d = [float(x) for x in (values or {})[key].split(',')]
+    except (KeyError, ValueError):
+        d = []
+    return np.array(d, dtype=float) if len(d) == 2 else np.full(2, np.nan)
+
+
+#: Resolution (rad) of the switch-to-index distances in the driver's homing answer (deg, 3
+#: decimals), with room for the rounding.
+ANSWER_RESOLUTION = math.radians(0.0006)
+_ANSWER_D = re.compile(r'switch-to-index (-?\d+(?:\.\d+)?) deg')
+
+
+def status_record_d0(values: Mapping[str, str]) -> np.ndarray:
+    """What a calibration made at this homing records as ``calibration_switch_to_index``:
+    the driver's ``switch_to_home_index`` (d1 - index_slip * P, to the index ``home_position``
+    refers to: a calibration made while a slip is corrected works in the corrected frame), or
+    ``switch_to_index`` from a driver without that key (they are equal without a slip)."""
+    key = names.DRIVER_KEY_SWITCH_TO_HOME_INDEX
+    return status_switch_to_index(values, key if key in values else
+                                  names.DRIVER_KEY_SWITCH_TO_INDEX)
+
+
+def answer_switch_to_index(answer: str) -> np.ndarray | None:
+    """The switch-to-index distances (rad) a homing answer states, None if it does not."""
+    found = _ANSWER_D.findall(answer or '')
+    return np.radians([float(x) for x in found[:2]]) if len(found) >= 2 else None
+
+
+def calibration_record(cal_id: str, date: str, robot_id: str, d0: np.ndarray,
+                       region: Sequence[float], lease: float) -> dict[str, Any]:
+    """The calibration record written with the geometry (SI); ``d0`` not finite: [] (no
+    record, the driver makes no slip check)."""
+    d0 = np.asarray(d0, dtype=float)
+    return {names.P_CALIBRATION_ID: cal_id, names.P_CALIBRATION_DATE: date,
+            names.P_CALIBRATION_ROBOT_ID: robot_id,
+            names.P_CALIBRATION_SWITCH_TO_INDEX: [float(x) for x in d0]
+            if d0.shape == (2,) and np.all(np.isfinite(d0)) else [],
+            names.P_CALIBRATED_REGION: [float(x) for x in region],
+            names.P_CALIBRATION_LEASE: float(lease)}
+
+
+def bounding_box(points: np.ndarray) -> list[float]:
+    """[x_min, x_max, y_min, y_max] (m) of points (N, 2); [] without points."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if not p.shape[0]:
+        return []
+    return [float(p[:, 0].min()), float(p[:, 0].max()), float(p[:, 1].min()),
+            float(p[:, 1].max())]
+
+
+def rest_offset(q: np.ndarray, target: np.ndarray, period: float = 0.0) -> float:
+    """Largest joint distance (rad) of ``q`` from ``target``, or with ``period`` > 0 from the
+    nearest ``target`` + k * period per joint (whole index periods: after homing, a driver
+    that corrects an index slip believes home_position + n P)."""
+    off = np.asarray(q, dtype=float) - np.asarray(target, dtype=float)
+    if period > 0.0:
+        off = off - period * np.round(off / period)
+    return float(np.max(np.abs(off)))
+
+
+def index_clearance(d: np.ndarray, period: float) -> np.ndarray:
+    """Distance (rad) of a switch-to-index distance in [0, period) to the nearest index."""
+    r = np.mod(np.asarray(d, dtype=float), period)
+    return np.minimum(r, period - r)
+
+
+#: A calibration whose switch-to-index is within this many index_margins of an index is
+#: warned about: a drift that small slips an index on a later homing.
+SLIP_WARN_MARGINS = 2.0
+
+
+def slip_warning(d0: np.ndarray, rig: RigInfo) -> str | None:
+    """The warning when the calibration's homing put a switch near an index pulse."""
+    limit = SLIP_WARN_MARGINS * rig.index_margin
+    near = index_clearance(d0, rig.index_period) < limit
+    if not np.any(near):
+        return None
+    which = ', '.join(f'{n} {math.degrees(x):.3f} deg' for n, x, k in
+                      zip(names.JOINT_NAMES, d0, near, strict=True) if k)
+    return (f"switch-to-index near an index pulse at the calibration's homing ({which}; "
+            f'within {SLIP_WARN_MARGINS:g} x index_margin = {math.degrees(limit):.3f} deg): a '
+            'switch drift that small lands a later homing on the neighbouring index; move the '
+            'switch towards the middle of an index period')
+

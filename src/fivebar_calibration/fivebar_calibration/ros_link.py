@@ -77,6 +77,7 @@ class _Data:
         self.diag_seq = 0
         self.diag_msg: DiagnosticStatus | None = None   # the status itself (the run's record)
         self.status: tuple[int, str, dict] | None = None
+        self.status_seq = 0
         self.status_geometry: dict[str, list[float]] | None = None
 
 
@@ -94,6 +95,8 @@ class RosLink:
         self._commanders_checked = -math.inf
         self._rate = 0.0   # the driver's joint_states rate (Hz), from describe
         self._arrived_at: float | None = None   # stamp (s) of the last move's arrival
+        self._home_seq = 0          # ~/status count when the last homing was asked
+        self._home_answer = ''      # the driver's answer to it
         self._pub_cmd: Publisher | None = None   # the run's command channels (RosRig.open)
         self._pub_pose: Publisher | None = None
         dns, ins = parent(driver), parent(interferometer)
@@ -101,19 +104,22 @@ class RosLink:
         self.target_pose_topic = resolve(dns, names.TARGET_POSE)
         self.corrected_pose_topic = resolve(dns, names.CORRECTED_POSE)
         g = ReentrantCallbackGroup()
-        node.create_subscription(JointState, resolve(dns, names.JOINT_STATES), self._on_joints,
-                                 qos.LATEST_STATE, callback_group=g)
-        node.create_subscription(PointStamped, resolve(ins, names.MEASURED_POSITION),
-                                 self._on_sample, qos.SENSOR, callback_group=g)
-        node.create_subscription(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics,
-                                 DIAGNOSTICS_QOS, callback_group=g)
-        node.create_subscription(DiagnosticStatus, private(driver, names.DRIVER_STATUS),
-                                 self._on_status, qos.LATCHED, callback_group=g)
+        # without QoS-event waitables (qos.subscription): the executor wakes ~2000 times a
+        # second for joint_states and samples and rebuilds its wait set from all of them
+        qos.subscription(node, JointState, resolve(dns, names.JOINT_STATES), self._on_joints,
+                         qos.LATEST_STATE, callback_group=g)
+        qos.subscription(node, PointStamped, resolve(ins, names.MEASURED_POSITION),
+                         self._on_sample, qos.SENSOR, callback_group=g)
+        qos.subscription(node, DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics,
+                         DIAGNOSTICS_QOS, callback_group=g)
+        qos.subscription(node, DiagnosticStatus, private(driver, names.DRIVER_STATUS),
+                         self._on_status, qos.LATCHED, callback_group=g)
 
         def client(srv_type, name: str):
             return node.create_client(srv_type, name, callback_group=g)
         self._home = client(Trigger, private(driver, names.HOME))
         self._stop = client(Trigger, private(driver, names.STOP))
+        self._confirm = client(Trigger, private(driver, names.CONFIRM_CALIBRATION))
         self._zero = client(Trigger, private(interferometer, names.ZERO))
         self._dget = client(GetParameters, f'{driver}/get_parameters')
         self._dset = client(SetParametersAtomically, f'{driver}/set_parameters_atomically')
@@ -154,10 +160,14 @@ class RosLink:
             d.meas_time = time.monotonic()
             if xy is None:
                 d.bad['measured_position'] += 1
-            if d.window is not None:
-                if d.window.offer(stamp, xy, stamp_ns):
-                    d.window_time = d.meas_time
-                d.cond.notify_all()
+            w = d.window
+            if w is not None and w.offer(stamp, xy, stamp_ns):
+                d.window_time = d.meas_time
+                # the run's thread judges the window only once it can be complete: a sample
+                # stamped before the window, or one of the first count - 1, wakes nobody (its
+                # faults and timeouts wake it on their own: diagnostics, RosLink.wait's period)
+                if len(w.raw) >= w.count:
+                    d.cond.notify_all()
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -175,6 +185,7 @@ class RosLink:
         with self.d.cond:
             self.d.status = (status_level(msg), msg.message, values)
             self.d.status_geometry = rules.status_geometry(values)
+            self.d.status_seq += 1
             self.d.cond.notify_all()
 
     # -- waiting and calling (the run's thread) ------------------------------------------------

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import threading
 import time
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -38,6 +39,10 @@ from fivebar_calibration.ros_link import (
 )
 from fivebar_interfaces_py import conversions, names, qos
 from fivebar_interfaces_py.naming import resolve
+
+#: Wall time (s) the stop request of a failed run waits for the answer of a driver whose
+#: joint_states have gone silent (killed: no answer will come).
+STOP_WAIT_SILENT = 1.0
 
 
 class RosRig(RosLink):
@@ -79,7 +84,8 @@ class RosRig(RosLink):
                 raise RefusedError(f'{what} not found (no {c.srv_name} service within '
                                    f'{waits.discovery:g} s)') from None
         self.check_free()   # first of all; again after the slow part
-        d = self.get_params(self._dget, rules.DRIVER_PARAMS, f'the driver {self.driver}')
+        d = self.get_params(self._dget, (*rules.DRIVER_PARAMS, *rules.RECORD_PARAMS),
+                            f'the driver {self.driver}')
         if names.P_HOME_POSITION not in d or names.P_LINK_LENGTHS not in d:
             raise RefusedError(f'the driver {self.driver} has no {names.P_HOME_POSITION} / '
                                f'{names.P_LINK_LENGTHS} parameters')
@@ -115,11 +121,47 @@ class RosRig(RosLink):
 
     def home(self) -> str:
         self._take_command_channels()
+        with self.d.cond:
+            self._home_seq = self.d.status_seq
         res = self.call(self._home, Trigger.Request(), self.waits.home,
                         f'homing of {self.driver}')
         if not res.success:
             raise RunError(f'driver refused homing: {res.message}')
+        self._home_answer = res.message
         return res.message
+
+    def switch_to_index(self) -> np.ndarray:
+        return rules.status_switch_to_index(self._homed_status())
+
+    def switch_to_home_index(self) -> np.ndarray:
+        return rules.status_record_d0(self._homed_status())
+
+    def _homed_status(self) -> dict[str, str]:
+        """The first ~/status sent after the homing began that shows the robot homed (and,
+        when the homing answer states them, the same switch-to-index distances: topic and
+        service answer are not ordered)."""
+        said = rules.answer_switch_to_index(self._home_answer)
+        d = self.d
+
+        def shown():
+            st = d.status
+            if st is None or d.status_seq <= self._home_seq or \
+                    st[2].get(names.DRIVER_KEY_HOMED) != names.FLAG_TRUE or \
+                    st[2].get(names.DRIVER_KEY_STATE) == names.STATE_HOMING:
+                return None
+            got = rules.status_switch_to_index(st[2])
+            agree = said is None or np.allclose(got, said, rtol=0.0,
+                                                atol=rules.ANSWER_RESOLUTION)
+            return dict(st[2]) if agree else None
+        return self.wait(shown, self.waits.service,
+                         f'the status of {self.driver} after homing (switch_to_index)')
+
+    def confirm_calibration(self) -> str | None:
+        # not cancellable: a confirmation once sent must be answered, so that the outcome is
+        # known (a cancel arriving now is acted on by the rollback that follows)
+        res = self.call(self._confirm, Trigger.Request(), self.waits.service,
+                        f'the confirmation service of {self.driver}', cancellable=False)
+        return None if res.success else (res.message or 'refused, no reason')
 
     def zero(self) -> str | None:
         d = self.d
@@ -146,12 +188,14 @@ class RosRig(RosLink):
         self._epoch = diag[1].get(names.DIAG_ZERO_EPOCH)
         return self._epoch
 
-    def _at_rest(self, target: np.ndarray | None, tol: float) -> np.ndarray | None:
-        """The joint position when the robot rests (at ``target`` within tol), else None."""
+    def _at_rest(self, target: np.ndarray | None, tol: float,
+                 period: float = 0.0) -> np.ndarray | None:
+        """The joint position when the robot rests (at ``target`` within tol, modulo whole
+        ``period``s when > 0), else None."""
         d = self.d
         if d.js_q is None or d.js_v is None or np.max(np.abs(d.js_v)) > REST_VELOCITY:
             return None
-        if target is not None and np.max(np.abs(d.js_q - target)) > tol:
+        if target is not None and rules.rest_offset(d.js_q, target, period) > tol:
             return None
         return d.js_q.copy()
 
@@ -202,10 +246,10 @@ class RosRig(RosLink):
         return q
 
     def wait_at_rest(self, target: np.ndarray | None, tol: float, timeout: float,
-                     label: str) -> np.ndarray:
+                     label: str, period: float = 0.0) -> np.ndarray:
         def rest():
             self._geometry_check(label)   # else a changed home never looks like home
-            return self._at_rest(target, tol)
+            return self._at_rest(target, tol, period)
         return self.wait(rest, timeout, label)
 
     def resting(self, target: np.ndarray, tol: float) -> bool:
@@ -309,9 +353,8 @@ class RosRig(RosLink):
         with self.d.cond:
             self._expected = None if geometry is None else rules.geometry(geometry)
 
-    def set_geometry(self, values: dict[str, list[float]]) -> str | None:
-        msgs = [Parameter(n, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in v])
-                .to_parameter_msg() for n, v in values.items()]
+    def set_geometry(self, values: dict[str, Any]) -> str | None:
+        msgs = [_parameter(n, v).to_parameter_msg() for n, v in values.items()]
         # not cancellable: a write once sent must be answered, so that the outcome is known
         res = self.call(self._dset, SetParametersAtomically.Request(parameters=msgs),
                         self.waits.service, f'the parameter service of {self.driver}',
@@ -329,12 +372,17 @@ class RosRig(RosLink):
                   'parameters')
 
     def stop(self) -> None:
+        """Ask the driver to stop; wait for its answer the service timeout, or only
+        STOP_WAIT_SILENT s when its joint_states have gone silent (a killed driver's service
+        stays discovered for its DDS lease, and would only hold the failure up)."""
         if not self._stop.service_is_ready():
             return
         future = self._stop.call_async(Trigger.Request())
         done = threading.Event()
         future.add_done_callback(lambda f: done.set())
-        done.wait(self.waits.service)
+        with self.d.cond:
+            silent = time.monotonic() - self.d.js_time > self._silence()
+        done.wait(min(self.waits.service, STOP_WAIT_SILENT) if silent else self.waits.service)
 
     def rejected_messages(self) -> dict[str, int]:
         with self.d.cond:
@@ -347,3 +395,13 @@ class RosRig(RosLink):
             return None
         return DiagStatus(msg.name, status_level(msg), msg.message,
                             conversions.diagnostic_values(msg), msg.hardware_id)
+
+
+def _parameter(name: str, value: Any) -> Parameter:
+    """A driver parameter of the adoption set, typed as the driver declares it."""
+    if isinstance(value, str):
+        return Parameter(name, Parameter.Type.STRING, value)
+    if isinstance(value, (int, float)):
+        return Parameter(name, Parameter.Type.DOUBLE, float(value))
+    return Parameter(name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in value])
+

@@ -20,6 +20,7 @@ import numpy as np
 
 from fivebar_calibration import exports, persist, recording, sampling
 from fivebar_calibration import report as report_mod
+from fivebar_calibration import rig_rules as rules
 from fivebar_calibration import settings as cfg
 from fivebar_calibration.rig_port import CANCELLED, FAILED, FINAL, DiagStatus, RigInfo, RunError
 from fivebar_calibration.sweep_csv import make_meta, read_sweep
@@ -58,6 +59,42 @@ def plan_identifiability(plan: SweepPlan, nominal: FiveBarParams,
     return f'the plan ({plan.description}) cannot identify {s.param_set}: {info.message}{hint}'
 
 
+#: Automatic lease (calibration_lease < 0): this many times what the verification needs, and
+#: never less than AUTO_LEASE_MIN s.
+AUTO_LEASE_FACTOR, AUTO_LEASE_MIN = 2.0, 60.0
+
+
+def verification_need(run: Run) -> float | None:
+    """Wall s the verification after adoption needs before the confirmation (its held-out
+    points at the plan's time per point, and one service call), or None when unknown."""
+    per_point = run.timing.get('budget_per_point')
+    if not per_point:
+        return None
+    return run.planned.verify_points.shape[0] * per_point + run.settings.service_timeout
+
+
+def lease_seconds(run: Run) -> float:
+    """The lease asked on adoption, s: the setting, or when it is negative (automatic) twice
+    the verification's need, at least AUTO_LEASE_MIN; 0 = no lease."""
+    asked = run.settings.calibration_lease
+    if asked >= 0:
+        return asked
+    return max(AUTO_LEASE_FACTOR * (verification_need(run) or 0.0), AUTO_LEASE_MIN)
+
+
+def lease_problem(run: Run) -> str | None:
+    """Why the lease asked on adoption cannot cover the verification that must end before
+    the confirmation, or None."""
+    s, rig, plan = run.settings, run.described, run.planned
+    need, lease = verification_need(run), lease_seconds(run)
+    if not (s.adopt and rig.leases and lease > 0 and need) or need <= lease:
+        return None
+    return (f'{names.P_CAL_LEASE} {lease:g} s is shorter than the verification '
+            f'after adoption needs ({plan.verify_points.shape[0]} held-out points, about '
+            f'{need:.0f} s): the driver would revert before the confirmation; raise '
+            f'{names.P_CAL_LEASE} (or -1: automatic) or lower {names.P_CAL_VERIFY_POINTS}')
+
+
 # -- the sweep's record --------------------------------------------------------------------------
 def counts_per_revolution(rig: RigInfo) -> int | None:
     """The driver's encoder counts per revolution (RigInfo.step = 2 pi / counts)."""
@@ -66,13 +103,14 @@ def counts_per_revolution(rig: RigInfo) -> int | None:
 
 def csv_meta(run: Run) -> dict[str, Any]:
     """The sweep CSV's meta of this run (with ``counts_per_revolution``: the CiA 402 export
-    needs it)."""
+    needs it; and the driver's ``robot_id``, which the calibration id hashes)."""
     rig, s = run.described, run.settings
     cpr = counts_per_revolution(rig)
     return make_meta(s.mode, rig.nominal, (0.0, 0.0), rig.noise_sigma or None,
                      created=run.started, rig=f'{rig.driver} {rig.sensor}',
                      plan=run.planned.description, param_set=s.param_set,
-                     **({} if cpr is None else {'counts_per_revolution': cpr}))
+                     **({} if cpr is None else {'counts_per_revolution': cpr}),
+                     **({'robot_id': rig.robot_id} if rig.robot_id else {}))
 
 
 def sweep_meta(run: Run, csv_meta: Mapping[str, Any]) -> dict[str, Any]:
@@ -121,14 +159,53 @@ def identification(rep) -> dict[str, Any]:
     }
 
 
+#: The node's parameters for the sweep practice a residual pattern's remedy names
+#: (``identification.residual_patterns.REMEDIES``); other remedies are the library's sentence.
+REMEDY_FLAGS = {
+    'unidirectional_approach': f'-p {names.P_CAL_APPROACH}:=unidirectional',
+    'drift_removal': f'-p {names.P_CAL_PASSES}:=3 -p {names.P_CAL_DRIFT_CORRECTION}:=true',
+}
+
+
+def remedies(causes, flags: Mapping[str, str]) -> str:
+    """'; against <cause>: <remedy>' for each cause the residual pattern suggests (not the
+    larger parameter set: the caller phrases that), ``flags`` phrasing the remedy keys."""
+    return ''.join(f'; against the {c["name"].replace("_", "-")} pattern: '
+                   f'{flags.get(c["remedy"], c["remedy_text"])}'
+                   for c in causes if c['name'] != 'larger_set')
+
+
 def adequacy_warning(rep) -> str | None:
-    """The chi-square verdict 'model inadequate', phrased for the node's user, or None."""
+    """The chi-square verdict 'model inadequate', phrased for the node's user, or None: the
+    residual pattern's causes with their remedies, then the larger parameter set to try."""
     verdict = rep.adequacy
     if verdict is None or verdict.adequate:
         return None
     hint = (f'; try -p {names.P_CAL_PARAM_SET}:={verdict.suggested_param_set}'
             if verdict.suggested_param_set else '')
-    return f'{verdict.text}{hint}'
+    return f'{verdict.text}{remedies(verdict.causes, REMEDY_FLAGS)}{hint}'
+
+
+def predict_accuracy(run: Run, rep, sweep, log: Log) -> None:
+    """The predicted 95 % accuracy over the workspace (``identification.prediction``): its
+    figures in the result (``predicted_accuracy``, m), the map kept for the plot. A prediction
+    that cannot be made is a warning, never a failed calibration."""
+    rig = run.described
+    try:
+        from fivebar_calibration.identification import prediction
+        amap = prediction.from_report(rep, np.asarray(sweep.targets, dtype=float),
+                                      sweep.zero_dq, margin=rig.margin, lower=rig.lower,
+                                      upper=rig.upper)
+    except Exception as exc:  # the prediction is a bonus of a calibration
+        log('debug', traceback.format_exc())
+        run.warnings.append(f'accuracy not predicted: {exc}')
+        return
+    if amap is not None:
+        adequate = None if rep.adequacy is None else bool(rep.adequacy.adequate)
+        run.result['predicted_accuracy'] = {
+            **amap.summary(), 'model_adequate': adequate,
+            'caveat': report_mod.prediction_caveat(adequate)}
+        run.result['_accuracy_map'] = amap
 
 
 # -- verification --------------------------------------------------------------------------------
@@ -247,9 +324,11 @@ def bare_final(run: Run, message: str) -> None:
 def persist_calibration(run: Run, values: Mapping[str, list[float]]) -> None:
     """calibration.yaml (atomically, with a history copy and one in the run's folder)."""
     s, prov = run.settings, run.result['provenance']
+    record = calibration_record(run, values)
+    del record[names.P_CALIBRATION_LEASE]   # never in a file: a file is permanent
     text = persist.calibration_yaml(
         run.described.driver, values[names.P_HOME_POSITION], values[names.P_LINK_LENGTHS],
-        values[names.P_LINK_LENGTHS_EXTENDED],
+        values[names.P_LINK_LENGTHS_EXTENDED], extra=record,
         comment={'date': prov['date'], 'calibration_id': run.result.get('calibration_id'),
                  'git_commit': prov['git_commit'], 'config_hash': prov['config_hash'],
                  'method': s.method, 'param_set': s.param_set, 'points': run.planned.size,
@@ -264,7 +343,44 @@ def calibration_of(run: Run, values: Mapping[str, list[float]]) -> exports.Calib
     rig, s = run.described, run.settings
     return exports.Calibration.of(values, rig.nominal, rig.driver,
                                   f'{rig.sensor} ({s.mode} mode)', run.started,
-                                  counts_per_revolution(rig), s.method, s.param_set)
+                                  counts_per_revolution(rig), s.method, s.param_set,
+                                  rig.robot_id)
+
+
+def calibration_record(run: Run, values: Mapping[str, list[float]],
+                       lease: float = 0.0) -> dict[str, Any]:
+    """The calibration's record (the driver's parameters of docs/CONTRACT.md): its id, date,
+    robot, the switch-to-index of its homing and the region its sweep covered; ``lease`` s
+    asked with it (0 in a file: a file is permanent). Kept in the result as well."""
+    cal = calibration_of(run, values)
+    d0 = np.asarray(run.result.get('switch_to_index') or [math.nan, math.nan], dtype=float)
+    record = rules.calibration_record(cal.id, run.started, run.described.robot_id, d0,
+                                      rules.bounding_box(run.planned.points), lease)
+    run.result['calibration_id'] = cal.id
+    run.result['calibration_record'] = {k: v for k, v in record.items()
+                                        if k != names.P_CALIBRATION_LEASE}
+    return record
+
+
+def home_offsets(run: Run, values: Mapping[str, list[float]]) -> dict[str, Any]:
+    """Each home offset (identified - nominal home) in the drive's own terms: rad, encoder
+    counts from the home index, and whole index periods (nearest) + the remainder in counts;
+    {} without the driver's counts_per_revolution."""
+    rig = run.described
+    cpr = counts_per_revolution(rig)
+    if not cpr or not values.get(names.P_HOME_POSITION):
+        return {}
+    per_period = cpr / max(rig.index_per_revolution, 1)
+    out: dict[str, Any] = {}
+    offsets = np.asarray(values[names.P_HOME_POSITION], dtype=float) - rig.nominal.home
+    for joint, off in zip(names.JOINT_NAMES, offsets, strict=True):
+        counts = int(round(float(off) * cpr / (2.0 * math.pi)))
+        periods = int(round(counts / per_period))
+        out[joint] = {'rad': float(off), 'counts': counts, 'index_periods': periods,
+                      'remainder_counts': int(round(counts - periods * per_period))}
+    out['counts_per_revolution'] = cpr
+    out['counts_per_index_period'] = per_period
+    return out
 
 
 def persist_exports(run: Run, cal: exports.Calibration, log: Log) -> None:
@@ -289,6 +405,8 @@ def persist_outputs(run: Run, values: Mapping[str, list[float]], sweep, rep,
     (title -> file)."""
     files = run.result.setdefault('files', {})
     run.result['provenance'] = provenance(run)
+    run.result['home_offset'] = home_offsets(run, values)
+    predict_accuracy(run, rep, sweep, log)
     if run.adopted:
         cal = calibration_of(run, values)
         run.result['calibration_id'] = cal.id
@@ -336,6 +454,9 @@ def write_plots(run: Run, sweep, rep) -> dict[str, str]:
     if history is not None and len(history):
         plots.convergence(folder / 'convergence.png', history)
         out['Iterative method convergence'] = 'convergence.png'
+    if run.result.get('_accuracy_map') is not None:
+        plots.accuracy_map(folder / 'predicted_accuracy.png', run.result['_accuracy_map'])
+        out['Predicted accuracy over the workspace'] = 'predicted_accuracy.png'
     return out
 
 

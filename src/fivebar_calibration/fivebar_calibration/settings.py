@@ -15,7 +15,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from fivebar_calibration.identification import methods, param_sets
-from fivebar_calibration.sweep_plan import PLAN_KINDS, PlanSpec
+from fivebar_calibration.sweep_plan import APPROACHES, DIRECT, PLAN_KINDS, PlanSpec, Practice
 from fivebar_interfaces_py import names
 from fivebar_interfaces_py.param_spec import ParamSpec
 
@@ -88,12 +88,43 @@ _SPECS = (
                                     'none)', 0, 2500),
     _spec(names.P_CAL_VERIFY_LIST, [], 'm', 'explicit held-out points, flat x0, y0, ... '
                                   '(overrides verify_points)'),
+    _spec(names.P_CAL_APPROACH, DIRECT, '', 'how each point is approached: direct (from the '
+                               'previous point), unidirectional (every arrival along '
+                               'approach_direction after pre_travel, ISO 230-2), bidirectional '
+                               '(measured arriving from both sides: the reversal error)',
+                               choices=APPROACHES),
+    _spec(names.P_CAL_PRE_TRAVEL, 0.005, 'rad', 'unidirectional / bidirectional: the joints go '
+                                 'to target - pre_travel * direction first (more than the '
+                                 'backlash)', 1e-5, 0.5),
+    _spec(names.P_CAL_APPROACH_DIRECTION, [1.0, 1.0], '+1 / -1', 'the direction each joint '
+                                         'moves in when it arrives (unidirectional)',
+                                         length=(2,)),
+    _spec(names.P_CAL_PASSES, 1, 'passes', 'times the plan is swept; the readings of a point '
+                             'are averaged', 1, 100),
+    _spec(names.P_CAL_DRIFT_CORRECTION, False, '', 'measure drift_reference at the start, '
+                                       'between passes and at the end, and remove the drift '
+                                       'of its reading (linear in time between the visits)'),
+    _spec(names.P_CAL_DRIFT_REFERENCE, [], 'm', 'drift reference point x, y in fivebar_base; '
+                                      '[] = the home point', length=(0, 2)),
     _spec(names.P_CAL_OUTPUT_DIR, '', 'path', 'output folder; "" = $ROS_HOME/fivebar_calibration'
                                  '[/namespace] (ROS_HOME defaults to ~/.ros)'),
     _spec(names.P_CAL_PLOTS, True, '', 'write the PNG plots after a successful run'),
     _spec(names.P_CAL_RECORD_BAG, True, '', 'record each run as a rosbag2 (MCAP) in its folder, '
                                  'next to sweep.csv: commands, arrivals, every raw sample used, '
                                  'diagnostics, progress, result'),
+    _spec(names.P_CAL_LEASE, -1.0, 's', 'lease asked of the driver on adoption: unless this node '
+                             'confirms (after verification) within it, the driver reverts to '
+                             'its previous values; -1 = automatic (twice what the '
+                             'verification needs, at least 60 s), 0 = adopt without a lease '
+                             '(permanent at once)',
+                             -1.0, 86400.0),
+    _spec(names.P_CAL_REPEAT_COUNT, 10, 'homings', 'homings of a ~/repeatability run', 2, 1000),
+    _spec(names.P_CAL_REPEAT_EXCURSION, 0.05, 'rad', 'joint move away from home (both motors, '
+                                      'negative direction) before each homing after the first',
+                                      0.0, 1.0),
+    _spec(names.P_CAL_REPEAT_TOLERANCE, 1e-5, 'm', 'repeatability verdict: largest end-point '
+                                      'distance from the mean home reading still repeatable',
+                                      1e-9, 0.1),
     _spec(names.P_CAL_DRIVER_NODE, names.DRIVER_NODE, 'node name', 'the driver, relative to this '
                                   "node's namespace or absolute", read_only=True),
     _spec(names.P_CAL_INTERFEROMETER_NODE, names.INTERFEROMETER_NODE, 'node name',
@@ -146,6 +177,8 @@ def check(name: str, value: Any) -> str | None:
             return f'{name} needs {allowed} values, got {len(values)}'
         if name in (names.P_CAL_POINTS, names.P_CAL_VERIFY_LIST) and len(values) % 2:
             return f'{name} needs x, y pairs, got {len(values)} values'
+        if name == names.P_CAL_APPROACH_DIRECTION and any(abs(v) != 1.0 for v in values):
+            return f'{name} must be +1 or -1 per joint, got {values}'
         return None
     # compared as given: an int against the float limits is exact and never overflows
     lo, hi = spec.range or (None, None)
@@ -190,9 +223,19 @@ class Settings:
     verify: bool = True
     verify_points: int = 9
     verify_list: tuple = ()
+    approach: str = DIRECT
+    pre_travel: float = 0.005
+    approach_direction: tuple = (1.0, 1.0)
+    passes: int = 1
+    drift_correction: bool = False
+    drift_reference: tuple = ()
     output_dir: str = ''
     plots: bool = True
     record_bag: bool = True
+    calibration_lease: float = -1.0
+    repeat_count: int = 10
+    repeat_excursion: float = 0.05
+    repeat_tolerance: float = 1e-5
     driver_node: str = names.DRIVER_NODE
     interferometer_node: str = names.INTERFEROMETER_NODE
 
@@ -211,6 +254,10 @@ class Settings:
         return PlanSpec(self.plan, self.grid_size, self.half_width, self.grid_center,
                         self.points, self.optimal_count, self.verify_points if self.verify else 0,
                         self.verify_list if self.verify else ())
+
+    def practice(self) -> Practice:
+        return Practice(self.approach, self.pre_travel, self.approach_direction, self.passes,
+                        self.drift_correction, self.drift_reference)
 
     def as_dict(self) -> dict[str, Any]:
         return {f.name: (list(getattr(self, f.name)) if isinstance(getattr(self, f.name), tuple)

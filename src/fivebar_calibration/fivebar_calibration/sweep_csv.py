@@ -24,6 +24,14 @@ default``); a missing mode stays None (``identify`` then needs ``--mode``).
   non-finite values, too few points, duplicated or unreachable points, and columns in the wrong
   unit (mm instead of m, deg instead of rad: named as such). Nothing else escapes.
 
+A sweep made with sweep practice (``sweep_plan.Practice``: unidirectional / bidirectional
+approach, several passes, drift reference visits) has four more columns, PRACTICE_COLUMNS
+``pass,direction,reference,t``, one row per reading, and meta lines ``approach``,
+``pre_travel``, ``approach_direction``, ``passes``, ``drift_correction``, ``drift_reference``.
+The reader gives such a file as one row per point (``combine_readings``: the drift seen at the
+reference visits removed, the readings arriving along the direction averaged) with the drift,
+reversal errors and pass-to-pass spread in ``Sweep.practice``.
+
 A file the writer was interrupted in (a crash, a power cut while it was appending) ends without
 a newline: its last row is incomplete, whether it happens to parse or not (a number cut short
 still reads as a number). In a fivebar file (``# fivebar_sweep`` meta) such a row is dropped and
@@ -48,6 +56,11 @@ from fivebar_interfaces_py import measurement as meas_eq
 FORMAT_VERSION = '1'
 COLUMNS = ('index', 'target_x', 'target_y', 'dq1', 'dq2', 'meas_x', 'meas_y', 'std_x', 'std_y',
            'n_samples')
+#: The columns a sweep made with sweep practice adds (each reading one row): pass (1-based),
+#: direction (arrival along +1 / -1 approach_direction, 0 direct), reference (1: a visit of the
+#: drift reference point, whose index is the visit's number), t (s, the sensor's clock, from the
+#: sweep's first reading).
+PRACTICE_COLUMNS = ('pass', 'direction', 'reference', 't')
 #: Fewest points a sweep file may hold (a fit needs at least as many points as parameters).
 MIN_POINTS = 3
 #: Targets closer than this (m) count as the same point.
@@ -87,6 +100,9 @@ class Sweep:
     n_samples: np.ndarray      # (N,) int
     index: np.ndarray          # (N,) int
     meta: dict = field(default_factory=dict)
+    #: sweep practice (a file with PRACTICE_COLUMNS): drift, reversal errors, readings per
+    #: point, JSON-ready (``combine_readings``); None for one reading per point
+    practice: dict | None = None
 
     def __post_init__(self) -> None:
         self.targets = np.asarray(self.targets, dtype=float).reshape(-1, 2)
@@ -203,18 +219,21 @@ def _meta_lines(meta: dict) -> list[str]:
     return ['# ' + line for line in lines]
 
 
-def head_text(meta: dict) -> str:
-    """The meta lines and the header line of a sweep file, each ending with a newline."""
-    return '\n'.join(_meta_lines(meta) + [','.join(COLUMNS)]) + '\n'
+def head_text(meta: dict, practice: bool = False) -> str:
+    """The meta lines and the header line of a sweep file, each ending with a newline
+    (``practice``: with PRACTICE_COLUMNS)."""
+    columns = COLUMNS + (PRACTICE_COLUMNS if practice else ())
+    return '\n'.join(_meta_lines(meta) + [','.join(columns)]) + '\n'
 
 
 Pair = Sequence[float] | np.ndarray
 
 
 def row_text(index: int, target_xy: Pair, dq: Pair, meas_xy: Pair, std_xy: Pair,
-             n_samples: int) -> str:
+             n_samples: int, *practice: float) -> str:
     """One row of a sweep file with its newline (SI; floats as repr, so they read back
-    exactly); ValueError for wrong sizes or non-finite values."""
+    exactly); ValueError for wrong sizes or non-finite values. ``practice``: the values of
+    PRACTICE_COLUMNS (pass, direction, reference, t) for a file that has them."""
     vals = []
     for name, v in (('target_xy', target_xy), ('dq', dq), ('meas_xy', meas_xy),
                     ('std_xy', std_xy)):
@@ -227,15 +246,21 @@ def row_text(index: int, target_xy: Pair, dq: Pair, meas_xy: Pair, std_xy: Pair,
     if int(n_samples) != n_samples or n_samples < 1:
         raise ValueError('n_samples must be a positive integer')
     row = [str(int(index))] + [repr(float(v)) for a in vals for v in a] + [str(int(n_samples))]
+    if practice:
+        if len(practice) != len(PRACTICE_COLUMNS) or not math.isfinite(float(practice[3])):
+            raise ValueError('a sweep-practice row needs pass, direction, reference and a '
+                             'finite t')
+        row += [str(int(v)) for v in practice[:3]] + [repr(float(practice[3]))]
     return ','.join(row) + '\n'
 
 
 class SweepWriter:
     """Write a sweep file row by row; every row is flushed and fsynced as it is appended."""
 
-    def __init__(self, path: str | os.PathLike, meta: dict) -> None:
+    def __init__(self, path: str | os.PathLike, meta: dict, practice: bool = False) -> None:
         self.path = Path(path)
-        head = head_text(meta)
+        head = head_text(meta, practice)
+        self.practice = practice
         self.n_rows = 0
         self._file = open(self.path, 'w', encoding='utf-8', newline='\n')
         self._write(head)
@@ -246,11 +271,16 @@ class SweepWriter:
         os.fsync(self._file.fileno())
 
     def append(self, index: int, target_xy: Sequence[float], dq: Sequence[float],
-               meas_xy: Sequence[float], std_xy: Sequence[float], n_samples: int) -> None:
-        """Write one measured point (SI); ValueError for wrong sizes or non-finite values."""
+               meas_xy: Sequence[float], std_xy: Sequence[float], n_samples: int,
+               *practice: float) -> None:
+        """Write one measured point (SI); ValueError for wrong sizes or non-finite values.
+        A file opened with ``practice`` needs pass, direction, reference and t."""
         if self._file.closed:
             raise ValueError('the sweep file is closed')
-        self._write(row_text(index, target_xy, dq, meas_xy, std_xy, n_samples))
+        if bool(practice) != self.practice:
+            raise ValueError('pass, direction, reference and t are needed exactly when the '
+                             'file has their columns')
+        self._write(row_text(index, target_xy, dq, meas_xy, std_xy, n_samples, *practice))
         self.n_rows += 1
 
     def close(self) -> None:
@@ -272,8 +302,11 @@ def write_sweep(path: str | os.PathLike, sweep: Sweep) -> None:
                      sweep.n_samples[i])
 
 
-def read_sweep(path: str | os.PathLike) -> Sweep:
-    """Read and check a sweep file; SweepFileError (one line) for anything wrong with it."""
+def read_sweep(path: str | os.PathLike, keep_drift: bool = False) -> Sweep:
+    """Read and check a sweep file; SweepFileError (one line) for anything wrong with it.
+
+    A file with PRACTICE_COLUMNS gives one row per point (``combine_readings``), the drift
+    measured at the reference visits removed unless ``keep_drift``."""
     name = str(path)
     try:
         with open(path, 'rb') as f:
@@ -284,7 +317,7 @@ def read_sweep(path: str | os.PathLike) -> Sweep:
         text = raw.decode('utf-8-sig')
     except UnicodeDecodeError:
         raise SweepFileError(f'{name}: not a UTF-8 text file') from None
-    return parse_sweep(text, name)
+    return parse_sweep(text, name, keep_drift)
 
 
 def _parse_meta(key: str, value: str, meta: dict, where: str) -> None:
@@ -375,9 +408,11 @@ def _read_head(lines: list[str], name: str) -> tuple[dict, list[str], int]:
 
 
 def _read_rows(text: str, lines: list[str], header: list[str], header_line: int, meta: dict,
-               name: str) -> tuple[list[list[float]], list[int]]:
-    """The data rows (COLUMNS order) and their line numbers; a torn last row is dropped."""
-    pos = [header.index(c) for c in COLUMNS]
+               name: str, columns: Sequence[str] = COLUMNS,
+               ) -> tuple[list[list[float]], list[int]]:
+    """The data rows (``columns`` order) and their line numbers; a torn last row is
+    dropped."""
+    pos = [header.index(c) for c in columns]
     rows, linenos = [], []
     # the writer ends every row with a newline: a last line without one is a torn write
     torn = 'fivebar_sweep' in meta and not text.endswith(('\n', '\r')) and \
@@ -397,10 +432,10 @@ def _read_rows(text: str, lines: list[str], header: list[str], header_line: int,
         try:
             vals = [float(fields[i]) for i in pos]
         except ValueError:
-            bad = next(c for c, i in zip(COLUMNS, pos, strict=True) if not _is_float(fields[i]))
+            bad = next(c for c, i in zip(columns, pos, strict=True) if not _is_float(fields[i]))
             raise SweepFileError(f'{name}:{lineno}: {bad} is not a number: '
                                  f'{fields[header.index(bad)].strip()!r}') from None
-        for c, v in zip(COLUMNS, vals, strict=True):
+        for c, v in zip(columns, vals, strict=True):
             if not math.isfinite(v):
                 raise SweepFileError(f'{name}:{lineno}: {c} is not finite ({v})')
         rows.append(vals)
@@ -423,20 +458,25 @@ def _check_counts(a: np.ndarray, linenos: list[int], name: str) -> None:
         raise SweepFileError(f'{name}:{linenos[neg[0]]}: std must not be negative')
 
 
-def parse_sweep(text: str, name: str = '<sweep>') -> Sweep:
+def parse_sweep(text: str, name: str = '<sweep>', keep_drift: bool = False) -> Sweep:
     """Parse the text of a sweep file (see read_sweep)."""
     if not isinstance(text, str):
         raise SweepFileError(f'{name}: not text')
     lines = text.splitlines()
     meta, header, header_line = _read_head(lines, name)
-    rows, linenos = _read_rows(text, lines, header, header_line, meta, name)
+    extended = all(c in header for c in PRACTICE_COLUMNS)
+    rows, linenos = _read_rows(text, lines, header, header_line, meta, name,
+                               COLUMNS + PRACTICE_COLUMNS if extended else COLUMNS)
     a = np.array(rows)
     _check_counts(a, linenos, name)
+    practice = None
+    if extended:
+        a, linenos, practice = _combine_rows(a, linenos, name, keep_drift, meta)
     index = a[:, 0].astype(np.int64)
     _check_duplicates(index, a[:, 1:3], linenos, name)
     meta['nominal'] = _nominal(meta, name)
     sweep = Sweep(a[:, 1:3], a[:, 3:5], a[:, 5:7], a[:, 7:9], a[:, 9].astype(np.int64), index,
-                  meta)
+                  meta, practice)
     _check_units(sweep, name)
     _check_reach(sweep, linenos, name)
     return sweep
@@ -538,3 +578,146 @@ def _check_reach(sweep: Sweep, linenos: list[int], name: str) -> None:
         raise SweepFileError(f'{name}:{linenos[i]}: unreachable point: the {what} of index '
                              f'{sweep.index[i]} (target ({t[0]:.3f}, {t[1]:.3f}) mm) are out of '
                              f'reach of the nominal model')
+
+
+# -- sweep practice: several readings per point, reference visits -----------------------------
+DRIFT_METHOD = ('the reference reading minus its value at the zero (displacement mode, the home '
+                'point as reference: 0) or at its first visit, interpolated linearly in time '
+                'between the visits (held at the end values outside them), subtracted from '
+                'every reading; rate: least-squares slope over all visits')
+
+
+def _check_practice(a: np.ndarray, linenos: list[int], name: str) -> None:
+    for col, label, ok in ((10, 'pass', lambda v: (v == np.round(v)) & (v >= 1)),
+                           (11, 'direction', lambda v: np.isin(v, (-1.0, 0.0, 1.0))),
+                           (12, 'reference', lambda v: np.isin(v, (0.0, 1.0)))):
+        bad = np.flatnonzero(~ok(a[:, col]))
+        if bad.size:
+            raise SweepFileError(f'{name}:{linenos[bad[0]]}: {label} cannot be '
+                                 f'{a[bad[0], col]:g}')
+
+
+def drift_at(times: np.ndarray, drift: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The drift (N, 2) m at times t (s): the drift (K, 2) m seen at the reference visits at
+    ``times`` (K,) s, ascending, interpolated linearly between them and held at the end values
+    outside them (DRIFT_METHOD)."""
+    d = np.asarray(drift, dtype=float).reshape(-1, 2)
+    return np.column_stack([np.interp(t, times, d[:, j]) for j in range(2)])
+
+
+def stamp_time(stamps: np.ndarray) -> float | None:
+    """When a reading was taken (s): the mean of its samples' own stamps (int64 ns, the
+    sensor's clock, the one its drift runs on; the sweep file's ``t``), None without stamps."""
+    st = np.asarray(stamps, dtype=np.int64)
+    if not st.size:
+        return None
+    return float(st[0]) * 1e-9 + float(np.mean(st - st[0])) * 1e-9
+
+
+def _drift(ref: np.ndarray, t: np.ndarray, anchored: bool) -> tuple[np.ndarray, dict | None]:
+    """The drift (N, 2) m at times t from the reference rows (PRACTICE layout), and its
+    summary; zero drift and None with fewer than two visits. ``anchored``: the reference is
+    where the sensor was zeroed, so its reading is the drift since the zero itself."""
+    if ref.shape[0] < 2:
+        return np.zeros((t.size, 2)), None
+    ref = ref[np.argsort(ref[:, 13], kind='stable')]
+    tr, rel = ref[:, 13], ref[:, 5:7] - (0.0 if anchored else ref[0, 5:7])
+    drift = drift_at(tr, rel, t)
+    span = float(tr[-1] - tr[0])
+    rate = [float(np.polyfit(tr, rel[:, j], 1)[0]) for j in range(2)] if span > 0 else \
+        [math.nan, math.nan]
+    return drift, {'visits': int(ref.shape[0]), 'reference_target': ref[0, 1:3].tolist(),
+                   'times': tr.tolist(), 'readings': rel.tolist(), 'rate': rate,
+                   'total': rel[-1].tolist(), 'max': float(np.max(np.linalg.norm(rel, axis=1))),
+                   'span': span, 'since': 'the zero' if anchored else 'the first visit',
+                   'method': DRIFT_METHOD}
+
+
+def _reversal(pts: np.ndarray, meas: np.ndarray) -> dict | None:
+    """Per point, the mean over passes of |reading arriving along +1 - along -1| (m)."""
+    per: dict[int, list[float]] = {}
+    for k in np.unique(pts[:, 0]).astype(int):
+        for p in np.unique(pts[pts[:, 0] == k, 10]):
+            sel = (pts[:, 0] == k) & (pts[:, 10] == p)
+            plus, minus = sel & (pts[:, 11] == 1), sel & (pts[:, 11] == -1)
+            if plus.any() and minus.any():
+                d = meas[plus].mean(axis=0) - meas[minus].mean(axis=0)
+                per.setdefault(int(k), []).append(float(np.linalg.norm(d)))
+    if not per:
+        return None
+    errors = [float(np.mean(v)) for v in per.values()]
+    return {'points': list(per), 'errors': errors, 'mean': float(np.mean(errors)),
+            'max': float(np.max(errors))}
+
+
+def _spread(pts: np.ndarray, meas: np.ndarray) -> dict | None:
+    """Pass-to-pass spread (m) of a point's readings (same direction): RMS and largest of the
+    per-point standard deviations; None with a single pass."""
+    sds = []
+    for k in np.unique(pts[:, 0]):
+        for d in np.unique(pts[pts[:, 0] == k, 11]):
+            sel = (pts[:, 0] == k) & (pts[:, 11] == d)
+            if np.count_nonzero(sel) > 1:
+                sds.append(float(np.linalg.norm(np.std(meas[sel], axis=0, ddof=1))))
+    if not sds:
+        return None
+    return {'rms': float(np.sqrt(np.mean(np.square(sds)))), 'max': float(np.max(sds))}
+
+
+def combine_readings(a: np.ndarray, keep_drift: bool = False, anchored: bool = False,
+                     ) -> tuple[np.ndarray, list[int], dict]:
+    """One row per point (COLUMNS layout) from the rows of a sweep-practice file
+    (COLUMNS + PRACTICE_COLUMNS): the drift seen at the reference visits removed (unless
+    ``keep_drift``), then every reading of a point arriving along the approach direction or
+    direct (those against it give the reversal error) averaged (meas, dq), their sample
+    standard deviations pooled (RMS) and their sample counts summed. ``anchored``: the
+    reference point is the zero point (displacement mode, ``drift_reference: home``), its
+    readings the drift since the zero. Returns the rows, the
+    position in ``a`` of each point's first reading, and the practice summary."""
+    is_ref = a[:, 12] == 1
+    pts, ref = a[~is_ref], a[is_ref]
+    drift, info = _drift(ref, pts[:, 13], anchored)
+    meas = pts[:, 5:7] - (0.0 if keep_drift else drift)
+    if info is not None:
+        info['removed'] = not keep_drift
+        info['at_readings_max'] = float(np.max(np.linalg.norm(drift, axis=1))) \
+            if drift.size else 0.0
+    order = np.flatnonzero(~is_ref)
+    uniq, first = np.unique(pts[:, 0], return_index=True)
+    # arrivals against the direction give the reversal only: the zero (displacement mode) and
+    # every reference visit were taken arriving along it
+    fit = pts[:, 11] >= 0 if np.any(pts[:, 11] >= 0) else np.ones(pts.shape[0], bool)
+    rows, where = [], []
+    for i in np.sort(first):
+        sel = (pts[:, 0] == pts[i, 0]) & fit
+        sel = sel if sel.any() else pts[:, 0] == pts[i, 0]
+        rows.append(np.concatenate([pts[i, 0:3], pts[sel, 3:5].mean(axis=0),
+                                    meas[sel].mean(axis=0),
+                                    np.sqrt(np.mean(pts[sel, 7:9] ** 2, axis=0)),
+                                    [pts[sel, 9].sum()]]))
+        where.append(int(order[i]))
+    summary = {'readings': int(pts.shape[0]), 'points': int(uniq.size),
+               'passes': int(pts[:, 10].max()) if pts.size else 0,
+               'directions': sorted(int(d) for d in np.unique(pts[:, 11])),
+               'reference_visits': int(ref.shape[0]), 'drift': info,
+               'reversal': _reversal(pts, meas), 'repeatability': _spread(pts, meas)}
+    return np.array(rows).reshape(-1, len(COLUMNS)), where, summary
+
+
+def _combine_rows(a: np.ndarray, linenos: list[int], name: str, keep_drift: bool,
+                  meta: dict) -> tuple[np.ndarray, list[int], dict]:
+    """``combine_readings`` of a file's rows, with its checks (one line each)."""
+    _check_practice(a, linenos, name)
+    pts = a[a[:, 12] == 0]
+    for k in np.unique(pts[:, 0]):
+        sel = np.flatnonzero(a[:, 0] == k)
+        sel = sel[a[sel, 12] == 0]
+        off = np.abs(a[sel, 1:3] - a[sel[0], 1:3]).max()
+        if off > DUPLICATE_TOL:
+            raise SweepFileError(f'{name}:{linenos[sel[1]]}: index {int(k)} has another '
+                                 f'target than on line {linenos[sel[0]]}')
+    anchored = meta.get('mode') == meas_eq.DISPLACEMENT and meta.get('drift_reference') == 'home'
+    rows, where, summary = combine_readings(a, keep_drift, anchored)
+    if rows.shape[0] < MIN_POINTS:
+        raise SweepFileError(f'{name}: too few points: {rows.shape[0]} (at least {MIN_POINTS})')
+    return rows, [linenos[i] for i in where], summary

@@ -9,6 +9,10 @@ points (m); the joint increments ``dq`` come from the nominal inverse kinematics
 Grid points are visited row by row in boustrophedon order (each move to a neighbour).
 Held-out verification points sit at the centres of the grid's cells, so they are never points the
 fit has seen, and lie inside the swept square where the identified model is trusted.
+
+Sweep practice (``Practice``, ``schedule``): how the plan is swept against backlash and drift:
+each point approached directly, along one joint direction after a pre-travel (ISO 230-2), or
+from both sides; the plan swept several times; a reference point measured between passes.
 """
 
 from __future__ import annotations
@@ -19,10 +23,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fivebar_interfaces_py import kinematics
+from fivebar_interfaces_py import kinematics, names
 from fivebar_interfaces_py.kinematics import FiveBarParams
 
 PLAN_KINDS = ('grid', 'list', 'optimal')
+#: How each sweep point is approached (``Practice.approach``).
+DIRECT, UNIDIRECTIONAL, BIDIRECTIONAL = 'direct', 'unidirectional', 'bidirectional'
+APPROACHES = (DIRECT, UNIDIRECTIONAL, BIDIRECTIONAL)
 
 #: Two targets closer than this are the same point (m).
 DUPLICATE_TOLERANCE = 1e-9
@@ -264,3 +271,215 @@ def physical_budget(joint_path: np.ndarray, max_velocity: float, max_acceleratio
     n = legs.shape[0]
     return {'move': moves, 'settle': n * settle_time, 'dwell': n * dwell,
             'total': moves + n * (settle_time + dwell)}
+
+
+# -- sweep practice: approach direction, repeated passes, reference visits ---------------------
+@dataclass(frozen=True)
+class Practice:
+    """How the plan is swept against backlash and drift (node parameters, SI).
+
+    ``approach``: 'direct' (each point straight from the previous one), 'unidirectional'
+    (every arrival moving along ``direction``: the joints first go to target - pre_travel *
+    direction, ISO 230-2 style, so backlash is always taken up on the same side) or
+    'bidirectional' (each point measured twice, arriving along +direction then -direction: the
+    reversal error). ``passes``: times the plan is swept. ``drift_correction``: the reference
+    point is measured at the start, between passes and at the end; the drift of its reading is
+    removed from the readings. ``reference``: base-frame point (m), () for the home point.
+    """
+
+    approach: str = DIRECT
+    pre_travel: float = 0.005
+    direction: Sequence[float] = (1.0, 1.0)
+    passes: int = 1
+    drift_correction: bool = False
+    reference: Sequence[float] = ()
+
+    @property
+    def active(self) -> bool:
+        """Whether the sweep differs from one direct pass (the CSV then has the extra columns)."""
+        return self.approach != DIRECT or self.passes > 1 or self.drift_correction
+
+    @property
+    def sign(self) -> np.ndarray:
+        return np.sign(np.asarray(self.direction, dtype=float)).reshape(2)
+
+    def directions(self) -> tuple[int, ...]:
+        """The arrival directions per point: 0 direct, +1 along ``direction``, -1 against."""
+        return {DIRECT: (0,), UNIDIRECTIONAL: (1,), BIDIRECTIONAL: (1, -1)}[self.approach]
+
+    @property
+    def reference_direction(self) -> int:
+        """How the zero and the drift reference are always reached: along +direction after a
+        pre-travel (1) when the sweep is not direct or the drift is removed (a reference
+        reached straight from wherever the sweep was would carry a backlash that changes from
+        visit to visit, taken for drift); else straight (0)."""
+        return 1 if self.approach != DIRECT or self.drift_correction else 0
+
+    def pre_move(self, joints: np.ndarray, arrival: int) -> np.ndarray | None:
+        """The joint angles to command before ``joints`` for this arrival direction, or None."""
+        if arrival == 0:
+            return None
+        return np.asarray(joints, dtype=float) - arrival * self.pre_travel * self.sign
+
+    def describe(self) -> str:
+        parts = [self.approach if self.approach == DIRECT else
+                 f'{self.approach} (pre-travel {self.pre_travel:g} rad, direction '
+                 f'{", ".join(f"{v:+.0f}" for v in self.sign)})']
+        if self.passes > 1:
+            parts.append(f'{self.passes} passes')
+        if self.drift_correction:
+            where = ('home point' if len(self.reference) == 0 else
+                     f'({self.reference[0]:.6f}, {self.reference[1]:.6f}) m')
+            parts.append(f'drift removed (reference {where})')
+        return ', '.join(parts)
+
+
+@dataclass(frozen=True)
+class Visit:
+    """One measurement of the sweep: plan point ``index`` (reference visit number when
+    ``reference``), pass (1-based; a reference visit's is the pass it opens, passes + 1 for
+    the last), arrival direction (0, +1, -1), believed joint target and
+    the pre-travel joints commanded before it (None: straight there); a held-out point's
+    ``pose`` (m, commanded through the driver's model; ``joints`` its expected angles)."""
+
+    index: int
+    pass_no: int
+    direction: int
+    reference: bool
+    joints: np.ndarray
+    pre: np.ndarray | None
+    pose: np.ndarray | None = None
+
+
+def reference_dq(practice: Practice, nominal: FiveBarParams = kinematics.NOMINAL,
+                 margin: float = kinematics.DEFAULT_SINGULARITY_MARGIN) -> np.ndarray:
+    """Nominal joint increments (2,) rad of the reference point: 0 for the home point."""
+    if len(practice.reference) == 0:
+        return np.zeros(2)
+    return nominal_dq(np.asarray(practice.reference, dtype=float).reshape(1, 2), nominal,
+                      margin)[0]
+
+
+def schedule(plan: SweepPlan, home_position: Sequence[float] | np.ndarray, practice: Practice,
+             ref_dq: np.ndarray | None = None) -> list[Visit]:
+    """Every measurement of the sweep in order: per pass a reference visit (drift correction)
+    then the plan's points, each once per arrival direction; a last reference visit at the
+    end. One direct pass without drift correction is the plan itself."""
+    home = np.asarray(home_position, dtype=float)
+    targets = plan.joint_targets(home)
+    ref = home + (np.zeros(2) if ref_dq is None else np.asarray(ref_dq, dtype=float))
+    ref_dir = practice.reference_direction
+    visits: list[Visit] = []
+
+    def reference_visit(n: int) -> None:
+        # visit n opens pass n + 1; the last one (n = passes) closes the sweep
+        visits.append(Visit(n, n + 1, ref_dir, True, ref, practice.pre_move(ref, ref_dir)))
+    for p in range(practice.passes):
+        if practice.drift_correction:
+            reference_visit(p)
+        for k in range(plan.size):
+            for d in practice.directions():
+                visits.append(Visit(k, p + 1, d, False, targets[k],
+                                    practice.pre_move(targets[k], d)))
+    if practice.drift_correction:
+        reference_visit(practice.passes)
+    return visits
+
+
+def joint_path(visits: Sequence[Visit], start: np.ndarray) -> np.ndarray:
+    """Believed joint angles (K+1, 2) the schedule moves through from ``start`` (pre-travel
+    moves included): the path ``physical_budget`` times."""
+    path = [np.asarray(start, dtype=float)]
+    for v in visits:
+        if v.pre is not None:
+            path.append(v.pre)
+        path.append(v.joints)
+    return np.vstack(path)
+
+
+def check_schedule(visits: Sequence[Visit], joint_lower: Sequence[float] | None,
+                   joint_upper: Sequence[float] | None) -> list[str]:
+    """One line per pre-travel position outside the joint limits; [] when all are inside."""
+    reasons = []
+    lo = np.asarray(joint_lower if joint_lower is not None and len(joint_lower) == 2
+                    else (-math.inf, -math.inf), dtype=float)
+    hi = np.asarray(joint_upper if joint_upper is not None and len(joint_upper) == 2
+                    else (math.inf, math.inf), dtype=float)
+    seen = set()
+    for v in visits:
+        if v.pre is None or (v.index, v.reference, v.direction) in seen:
+            continue
+        seen.add((v.index, v.reference, v.direction))
+        if np.any(v.pre < lo) or np.any(v.pre > hi):
+            what = ('home (zeroing)' if v.index < 0 else 'reference visit') if v.reference \
+                else f'point {v.index}'
+            reasons.append(f'{what}: the pre-travel position {v.pre[0]:.6f}, {v.pre[1]:.6f} rad '
+                           f'is outside the joint limits [{list(lo)}, {list(hi)}]')
+    return reasons
+
+
+def checked_schedule(plan: SweepPlan, practice: Practice, nominal: FiveBarParams,
+                     margin: float, home_position: Sequence[float] | np.ndarray,
+                     joint_lower: Sequence[float] | None = None,
+                     joint_upper: Sequence[float] | None = None) -> list[Visit]:
+    """``schedule``, checked before anything moves: the drift reference in reach and inside
+    the joint limits, every pre-travel position (the one before zeroing at home included)
+    inside the joint limits; PlanError naming every bad one."""
+    ref_dq = None
+    if practice.drift_correction and len(practice.reference):
+        bad = check_points(np.asarray(practice.reference, dtype=float).reshape(1, 2), nominal,
+                           margin, home_position, joint_lower, joint_upper,
+                           label='drift reference')
+        if bad:
+            raise PlanError('; '.join(bad), bad)
+        ref_dq = reference_dq(practice, nominal, margin)
+    visits = schedule(plan, home_position, practice, ref_dq)
+    home = np.asarray(home_position, dtype=float)
+    zeroing = [Visit(-1, 0, 1, True, home, practice.pre_move(home, 1))] \
+        if practice.reference_direction else []
+    bad = check_schedule(visits + zeroing, joint_lower, joint_upper)
+    if bad:
+        raise PlanError(f'{len(bad)} pre-travel position(s) cannot be visited: '
+                        + '; '.join(bad) + f'; lower {names.P_CAL_PRE_TRAVEL} or change '
+                        f'{names.P_CAL_APPROACH_DIRECTION}', bad)
+    return visits
+
+
+def verification_visits(points: np.ndarray, model: FiveBarParams, practice: Practice,
+                        nominal: FiveBarParams = kinematics.NOMINAL,
+                        margin: float = kinematics.DEFAULT_SINGULARITY_MARGIN) -> list[Visit]:
+    """The measurements of one verification: each held-out point commanded as a pose through
+    the driver's ``model`` and approached as the sweep points were; with drift correction a
+    reference visit (index 0) before them and one (index 1) after, at the driver's home plus
+    the reference's joint increments (the spot of the sweep's visits, after an adoption too).
+    PlanError (one line) when the model cannot reach a point, before anything moves."""
+    visits: list[Visit] = []
+    for k, p in enumerate(np.asarray(points, dtype=float).reshape(-1, 2)):
+        res = kinematics.inverse(p, model, 0.0)
+        if not res.ok:
+            raise PlanError(f'held-out point {k} ({p[0]:.6f}, {p[1]:.6f}) m is '
+                            f"{kinematics.STATUS_TEXT[int(res.status)]} for the driver's "
+                            'model')
+        visits += [Visit(k, 1, d, False, res.values, practice.pre_move(res.values, d), p)
+                   for d in practice.directions()]
+    if practice.drift_correction and visits:
+        ref = np.asarray(model.home, dtype=float) + reference_dq(practice, nominal, margin)
+        d = practice.reference_direction
+        visits = [Visit(0, 1, d, True, ref, practice.pre_move(ref, d)), *visits,
+                  Visit(1, 1, d, True, ref, practice.pre_move(ref, d))]
+    return visits
+
+
+def verification_count(points: int, practice: Practice) -> int:
+    """Measurements of one verification of ``points`` held-out points (``verification_visits``)."""
+    if not points:
+        return 0
+    return points * len(practice.directions()) + (2 if practice.drift_correction else 0)
+
+
+def visit_record(visits: Sequence[Visit], reference_target: Sequence[float] | np.ndarray) -> dict:
+    """What a recording needs to tell the sweep's measurements apart (JSON-ready): per
+    measurement in order [index, pass, direction, reference], and the reference's point (m)."""
+    return {'visits': [[int(v.index), int(v.pass_no), int(v.direction), int(v.reference)]
+                       for v in visits],
+            'reference_target': [float(x) for x in reference_target]}

@@ -51,6 +51,7 @@ from . import methods as mth
 from . import model_fit as mf
 from . import param_sets as ps
 from . import regression as reg
+from . import residual_patterns as rpat
 from . import statistics as st
 from .results import (
     IdentificationError,
@@ -228,6 +229,7 @@ class _Run:
     methods: dict[str, MethodResult] = field(default_factory=dict)
     preferred: str | None = None
     warnings: list[str] = field(default_factory=list)
+    patterns: dict = field(default_factory=dict)   # residual_patterns.Analysis per method
 
     def identified_set(self) -> ps.ParamSet:
         """The set the preferred method frees (the iterative method frees the home only)."""
@@ -238,7 +240,11 @@ class _Run:
         best = self.methods.get(self.preferred or '')
         if best is None or best.chi2 is None:
             return None
-        return st.Adequacy.from_test(best.chi2, self.identified_set().larger)
+        if best.success and best.chi2.adequate is False and best.name not in self.patterns:
+            self.patterns[best.name] = rpat.for_fit(self.sweep, best.params, best.names,
+                                                    self.mode, best.frame_rotation or 0.0)
+        return st.Adequacy.from_test(best.chi2, self.identified_set().larger,
+                                     self.patterns.get(best.name))
 
     def finish(self, success: bool, message: str) -> IdentificationReport:
         best = self.methods.get(self.preferred or '')

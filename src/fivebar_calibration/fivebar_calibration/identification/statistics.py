@@ -17,7 +17,8 @@ Residuals and Jacobians are those of ``model_fit`` (weighted when the problem is
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import stats
@@ -135,7 +136,12 @@ class Adequacy:
     """The model-adequacy verdict of an identification, as data for each interface to phrase.
 
     ``suggested_param_set`` names the registered set to try when the model is inadequate (None
-    when it is adequate or no larger set exists); ``text`` is a sentence without any flag.
+    when it is adequate, no larger set exists, or the residual pattern names a cause no larger
+    set models); ``text`` is a sentence without any flag. ``causes``: the likely unmodelled
+    causes the residual pattern suggests (``residual_patterns.Cause.to_dict()``, detected ones
+    in the order selected: ``name``, ``cause``, ``share`` of the residual variance,
+    ``p_value``, ``estimates`` SI, ``remedy`` key, ``remedy_text``), empty when adequate or
+    none is detected.
     """
 
     adequate: bool
@@ -145,21 +151,33 @@ class Adequacy:
     reduced: float
     suggested_param_set: str | None
     text: str
+    causes: list[dict[str, Any]] = field(default_factory=list)
 
     @classmethod
-    def from_test(cls, test: Chi2Test, larger: str | None) -> Adequacy | None:
-        """The verdict of an available test (None otherwise); ``larger``: the next larger set."""
+    def from_test(cls, test: Chi2Test, larger: str | None,
+                  patterns: Any = None) -> Adequacy | None:
+        """The verdict of an available test (None otherwise); ``larger``: the next larger set;
+        ``patterns``: the ``residual_patterns.Analysis`` of the fit's residuals (or None).
+
+        An inadequate model suggests ``larger`` unless the residual pattern names causes and
+        none of them is what a larger set frees (backlash is not removed by more lengths)."""
         if not test.available:
             return None
         # an available test has all its figures
         assert test.chi2 is not None and test.dof is not None and test.p_value is not None
         assert test.reduced is not None
-        text = test.message
+        text, suggest = test.message, None if test.adequate else larger
+        found = list(patterns.detected) if patterns is not None and not test.adequate else []
+        if found:
+            text += '; the residuals suggest ' + '; '.join(c.evidence() for c in found)
+            if not any(c.name == 'larger_set' for c in found):
+                suggest = None
+                text += ' (a larger parameter set does not model it)' if larger else ''
         if not test.adequate and larger is None:
-            text += ('; errors outside even the largest model remain (backlash, elasticity, a '
-                     'misaligned mirror?)')
+            text += '; errors outside even the largest model remain' + (
+                '' if found else ' (backlash, elasticity, a misaligned mirror?)')
         return cls(bool(test.adequate), float(test.chi2), int(test.dof), float(test.p_value),
-                   float(test.reduced), None if test.adequate else larger, text)
+                   float(test.reduced), suggest, text, [c.to_dict() for c in found])
 
     def to_dict(self) -> dict:
         return asdict(self)
