@@ -23,5 +23,15 @@
     home_switch_sigma: 0.001                                    # rad
     index_margin: 0.01                                          # rad
     refuse_index_risk: true
+    # the calibration the driver runs on (issue 10; the calibration node writes these with the
+    # geometry in one atomic set, a calibration_file holds them too)
+    robot_id: ''                                                # read only; '' = no check of the file's robot
+    index_slip_policy: correct                                  # correct | refuse
+    calibration_id: ''                                          # '' none | manual | the id
+    calibration_date: ''                                        # ISO 8601 UTC
+    calibration_robot_id: ''                                    # the robot the calibration was made on
+    # calibration_switch_to_index: [d0_1, d0_2]                 # rad; unset = no record, no slip check
+    # calibrated_region: [x_min, x_max, y_min, y_max]           # m, fivebar_base; unset = unknown
+    calibration_lease: 0.0                                      # s; 0 = a write is permanent
     sim_profile: paper_simulation                               # name or YAML path
     sim_seed: -1                                                # -1 = fresh entropy
