@@ -78,6 +78,7 @@ from fivebar_calibration.rig_port import (
     RunError,
     SampleSpec,
     Waits,
+    answer_start,
 )
 from fivebar_calibration.sweep_csv import SweepWriter
 from fivebar_interfaces_py import kinematics, names
@@ -258,22 +259,15 @@ class Procedure:
     def _prepared_or_refused(self) -> None:
         run = self.run
         self._progress(PREPARING, 'checking the rig and the plan')
-        try:
-            self._prepare()
-        except CancelledError:
-            run.answer = (False, 'cancelled before the run started')
-            raise
-        except RunError as exc:
-            run.answer = (False, str(exc))
-            raise RefusedError(str(exc)) from None
-        n_verify = run.planned.verify_points.shape[0] if run.settings.adopt else 0
-        practice = run.settings.practice().describe()
-        how = '' if practice == sweep_plan.DIRECT else f'; {practice}'
-        run.answer = (True, f'started run {run.stamp}: {run.planned.size} points '
-                            f'({run.planned.description}{how}), {n_verify} held-out points; '
-                            f'output {run.run_dir}')
-        self._log('info', run.answer[1])
-        self._on_prepared(run)
+
+        def started() -> str:
+            n_verify = run.planned.verify_points.shape[0] if run.settings.adopt else 0
+            practice = run.settings.practice().describe()
+            how = '' if practice == sweep_plan.DIRECT else f'; {practice}'
+            return (f'started run {run.stamp}: {run.planned.size} points '
+                    f'({run.planned.description}{how}), {n_verify} held-out points; '
+                    f'output {run.run_dir}')
+        answer_start(run, self._prepare, started, self._log, self._on_prepared)
 
     # -- preparing -----------------------------------------------------------------------------
     def _prepare(self) -> None:

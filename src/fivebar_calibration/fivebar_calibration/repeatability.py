@@ -218,31 +218,27 @@ class Repeatability:
     def _prepare(self) -> None:
         run, s = self.run, self.run.settings
         self._progress(PREPARING, 'checking the rig for a repeatability run')
+        rp.answer_start(run, self._check, lambda: (
+            f'started repeatability run {run.stamp}: {s.repeat_count} homings, excursion '
+            f'{s.repeat_excursion:g} rad, tolerance {s.repeat_tolerance * UM:g} µm; '
+            f'output {run.run_dir}'), self._log, self._on_prepared, refused='refused: ')
+
+    def _check(self) -> None:
+        """The rig, the excursion and the output folder; RefusedError with the reason."""
+        run, s = self.run, self.run.settings
+        rig = self.port.describe(self.waits)
+        run.rig = rig
+        reason = away_problem(rig, rig.home - s.repeat_excursion)
+        if reason:
+            raise rp.RefusedError(reason)
+        self.port.check_free()
+        out = persist.output_dir(s.output_dir, self.namespace)
         try:
-            rig = self.port.describe(self.waits)
-            run.rig = rig
-            reason = away_problem(rig, rig.home - s.repeat_excursion)
-            if reason:
-                raise rp.RefusedError(reason)
-            self.port.check_free()
-            out = persist.output_dir(s.output_dir, self.namespace)
-            try:
-                run.run_dir, run.out_dir = persist.run_dir(out, run.stamp), out
-            except OSError as exc:
-                raise rp.RefusedError(f'the output folder {out} is not writable: '
-                                   f'{exc.strerror or exc}') from None
-        except rp.CancelledError:
-            run.answer = (False, 'cancelled before the run started')
-            raise
-        except rp.RunError as exc:
-            run.answer = (False, str(exc))
-            raise rp.RefusedError(f'refused: {exc}') from None
+            run.run_dir, run.out_dir = persist.run_dir(out, run.stamp), out
+        except OSError as exc:
+            raise rp.RefusedError(f'the output folder {out} is not writable: '
+                                  f'{exc.strerror or exc}') from None
         run.total = s.repeat_count
-        run.answer = (True, f'started repeatability run {run.stamp}: {s.repeat_count} homings, '
-                            f'excursion {s.repeat_excursion:g} rad, tolerance '
-                            f'{s.repeat_tolerance * UM:g} µm; output {run.run_dir}')
-        self._log('info', run.answer[1])
-        self._on_prepared(run)
 
     def _measure(self) -> None:
         run, s, rig = self.run, self.run.settings, self.run.described

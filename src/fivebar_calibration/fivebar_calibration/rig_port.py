@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -45,6 +46,25 @@ class RunError(Exception):
 
 class RefusedError(RunError):
     """The run was refused before anything moved (the ``~/start`` answer)."""
+
+
+def answer_start(run: Any, prepare: Callable[[], None], started: Callable[[], str],
+                 log: Callable[[str, str], None], on_prepared: Callable[[Any], None],
+                 refused: str = '') -> None:
+    """Prepare a run and set its start answer (``run.answer``): refused with the reason (raised
+    as RefusedError, prefixed ``refused``), cancelled, or ``started()`` (logged, then
+    ``on_prepared(run)``: the node answers the start request)."""
+    try:
+        prepare()
+    except CancelledError:
+        run.answer = (False, 'cancelled before the run started')
+        raise
+    except RunError as exc:
+        run.answer = (False, str(exc))
+        raise RefusedError(f'{refused}{exc}') from None
+    run.answer = (True, started())
+    log('info', run.answer[1])
+    on_prepared(run)
 
 
 class BeamBreakError(RunError):
