@@ -2,9 +2,11 @@
 
 import array
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from fivebar_driver import params
 from fivebar_interfaces_py import kinematics as k
@@ -180,3 +182,18 @@ def test_bounds_are_relative_to_the_configured_nominal():
     assert params.check_home_position([0.705, 2.445], bounds) is None
     assert 'more than the bound 0.01 rad' in params.check_home_position([0.72, 2.44], bounds)
     assert np.allclose(bounds.nominal_extended, [0.025, 0.07, 0.07, 0.1, 0.1])
+
+
+def test_driver_config_file_lists_every_driver_parameter_at_its_default():
+    """config/driver.yaml (the --params-file of scripts/run and the tests) holds each driver
+    and simulated-motor parameter at its ParamSpec default; only the empty-list ones (no
+    type in a params file) are left out."""
+    data = yaml.safe_load((Path(__file__).resolve().parents[1] / 'config' / 'driver.yaml')
+                          .read_text())['/**']['ros__parameters']
+    specs = {s.name: s for s in (*params.DRIVER_PARAMS, *params.SIM_MOTOR_PARAMS)}
+    for name, value in data.items():
+        assert name in specs, name
+        assert specs[name].default == value, name
+    for name, spec in specs.items():
+        if name not in data:
+            assert spec.default == [], f'{name} missing from config/driver.yaml'
