@@ -89,6 +89,28 @@ def test_param_jacobian_against_finite_differences(p):
     assert np.max(np.abs(k.param_jacobian(p.home + dq, p) - fd)) < 1e-7
 
 
+@pytest.mark.parametrize('p', [k.NOMINAL, EXTENDED], ids=['nominal', 'ext'])
+def test_jacobians_from_forward_terms_equal_those_from_the_angles_also_when_reused(p):
+    rng = np.random.default_rng(5)
+    qa = p.home + rng.uniform(-0.3, 0.3, size=(200, 2))
+    qb = p.home + rng.uniform(-0.3, 0.3, size=(200, 2))
+    res_a, terms_a = k.forward_terms(qa, p)
+    fwd_a = k.forward(qa, p, classify=False)
+    assert np.array_equal(res_a.values, fwd_a.values)
+    assert np.array_equal(res_a.status, fwd_a.status)
+    # the next evaluation writes into the last one's arrays: the same values as a fresh call
+    elbow = terms_a.a1x
+    res_b, terms_b = k.forward_terms(qb, p, reuse=terms_a)
+    assert terms_b.a1x is elbow
+    assert np.array_equal(res_b.values, k.forward(qb, p, classify=False).values)
+    for q, res, terms in ((qb, res_b, terms_b), (qb[7], *k.forward_terms(qb[7], p))):
+        for fn in (k.param_jacobian, k.jacobian):
+            ref = fn(q, p)
+            assert np.allclose(fn(q, p, res.values, terms=terms), ref, rtol=0,
+                               atol=1e-14 * np.max(np.abs(ref)))
+            assert np.array_equal(fn(q, p, res.values), ref)
+
+
 def test_out_of_reach_and_singular_points_are_reported_never_nan():
     m1 = np.array([k.NOMINAL.e, 0.0])
     reach = k.NOMINAL.l11 + k.NOMINAL.l21

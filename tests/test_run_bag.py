@@ -8,6 +8,8 @@ import json
 import os
 import subprocess
 import sys
+import threading
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +22,7 @@ from test_procedure import calibrate, settings
 from fivebar_calibration import bag_read, persist, sampling
 from fivebar_calibration.bag_record import BagRecorder
 from fivebar_calibration.recording import BagTopics
+from fivebar_calibration.rig_port import CANCELLED, FAILED, SWEEPING
 from fivebar_calibration.sweep_csv import read_sweep
 from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import measurement
@@ -149,10 +152,11 @@ def test_a_truncated_bag_gives_the_rows_so_far_or_one_line(recorded, tmp_path, f
 
 
 def test_a_writer_killed_mid_run_leaves_the_points_it_recorded(tmp_path):
-    # a recorder never closed: no metadata.yaml, no MCAP summary; as after a SIGKILL
+    # a recorder never closed: no metadata.yaml, no MCAP summary; as after a SIGKILL once its
+    # writer thread had written what it was given
     class Killed(BagRecorder):
         def close(self) -> None:
-            pass
+            self.sync()
     rig = FakeRig()
     run, result, _ = calibrate(rig, settings(tmp_path), recorder=Killed())
     bag = Path(result['files']['bag'])
@@ -172,6 +176,77 @@ def test_a_failing_recorder_never_fails_the_run_and_record_bag_false_records_not
     run, result, _ = calibrate(FakeRig(), settings(tmp_path / 'b', record_bag=False))
     assert result['state'] == 'done' and 'bag' not in result['files']
     assert not (run.run_dir / persist.BAG_DIR).exists()
+
+
+class Held(BagRecorder):
+    """A recorder whose writer thread is held until the run closes the recording, so at an
+    abort every message of the run is still queued; counts by topic the messages it is given."""
+
+    QUEUE_BOUND = 10_000   # the run must not wait for the held writer
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.release = threading.Event()
+        self.given: Counter = Counter()
+
+    def open(self, folder):
+        path = super().open(folder)
+        self._put(self.release.wait)
+        return path
+
+    def sweep_meta(self, meta) -> None:
+        self.given[TOPICS.sweep_meta] += 1
+        super().sweep_meta(meta)
+
+    def command(self, joints, pose) -> None:
+        self.given[TOPICS.joint_command if joints is not None else TOPICS.target_pose] += 1
+        super().command(joints, pose)
+
+    def arrival(self, q) -> None:
+        self.given[TOPICS.joint_states] += 1
+        super().arrival(q)
+
+    def samples(self, reading) -> None:
+        self.given[TOPICS.measured_position] += len(reading.stamps)
+        super().samples(reading)
+
+    def diagnostics(self, status) -> None:
+        self.given[TOPICS.diagnostics] += status is not None
+        super().diagnostics(status)
+
+    def progress(self, status) -> None:
+        self.given[TOPICS.progress] += 1
+        super().progress(status)
+
+    def result(self, result) -> None:
+        self.given[TOPICS.result] += 1
+        super().result(result)
+
+    def close(self) -> None:
+        self.written_before_close = self.count
+        self.release.set()
+        super().close()
+
+
+@pytest.mark.parametrize('abort', ['beam break', 'cancel'])
+def test_an_aborted_runs_bag_holds_every_message_the_run_recorded(tmp_path, abort):
+    def brk(r):
+        r.beam_ok = False
+    rig = FakeRig().on('sample', 6, brk) if abort == 'beam break' else FakeRig()
+    rec = Held()
+    run, result, _ = calibrate(rig, settings(tmp_path), {SWEEPING: lambda r: r.request_cancel()}
+                               if abort == 'cancel' else None, recorder=rec)
+    assert result['state'] == (FAILED if abort == 'beam break' else CANCELLED)
+    assert rec.written_before_close == 0      # everything was still queued at the end
+    bag = Path(result['files']['bag'])
+    assert (bag / 'metadata.yaml').is_file()   # closed: summary and metadata written
+    msgs = _by_topic(bag)
+    assert {t: len(m) for t, m in msgs.items()} == dict(rec.given)
+    assert rec.count == sum(rec.given.values())
+    assert json.loads(msgs[TOPICS.result][-1][1].data)['state'] == result['state']
+    assert sum(rec.given[t] for t in (TOPICS.joint_command, TOPICS.target_pose)) > 0
+    if abort == 'beam break':   # the points measured before the break
+        assert bag_read.read_bag(bag).n_points == result['rows'] == 5
 
 
 # -- a bag a user recorded with ros2 bag record ------------------------------------------------

@@ -84,9 +84,11 @@ class CalibrationNode(Node):
         self._sent = (-math.inf, '')   # when ~/progress was last published, its message
         self._thread: threading.Thread | None = None
         g = ReentrantCallbackGroup()
-        self._pub_progress = self.create_publisher(DiagnosticStatus, names.CAL_PROGRESS,
-                                                   qos.LATCHED)
-        self._pub_result = self.create_publisher(String, names.CAL_RESULT, qos.LATCHED)
+        # without QoS-event waitables, as the other nodes' publishers: fewer entities in every
+        # wait-set rebuild of the executor
+        self._pub_progress = qos.publisher(self, DiagnosticStatus, names.CAL_PROGRESS,
+                                           qos.LATCHED)
+        self._pub_result = qos.publisher(self, String, names.CAL_RESULT, qos.LATCHED)
         self.create_service(Trigger, names.CAL_START, self._on_start, callback_group=g)
         self.create_service(Trigger, names.CAL_CANCEL, self._on_cancel, callback_group=g)
         self.create_service(Trigger, names.CAL_REPEATABILITY, self._on_repeatability,

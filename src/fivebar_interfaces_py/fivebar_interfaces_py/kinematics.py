@@ -186,6 +186,84 @@ def _classify(reach_ok: np.ndarray, ik: np.ndarray, dk: np.ndarray, margin: floa
     return status
 
 
+@dataclass(frozen=True)
+class ForwardTerms:
+    """What forward() computes on its way at joint angles q, shape (...,) each, m: elbow 1
+    (a1x, a1y), the vector A1 -> A2 (dx, dy) and the end point (cx, cy, views of the result's
+    columns). ``forward_terms`` returns them with the end points (references kept, nothing
+    computed for them); ``jacobian`` and ``param_jacobian`` at the same q and parameters take
+    them instead of the cos/sin of q (fits evaluate the model and its Jacobian at one x: the
+    Jacobian then skips 4 cos/sin and the elbows, while holding the terms keeps 4 more arrays
+    of the points alive until the next evaluation). The Jacobians from them equal those from q
+    to rounding (~1e-16 relative)."""
+
+    a1x: np.ndarray
+    a1y: np.ndarray
+    dx: np.ndarray
+    dy: np.ndarray
+    cx: np.ndarray
+    cy: np.ndarray
+
+
+def _elbow_terms(q: np.ndarray, p: FiveBarParams, reuse: ForwardTerms | None = None,
+                 ) -> tuple[np.ndarray, ...]:
+    """(a1x, a1y, dx, dy) at joint angles q: elbow 1 and the vector A1 -> A2; written into the
+    arrays of ``reuse`` when their shape fits (the same values, the same operations)."""
+    # component arrays, not stacked (..., 2) temporaries: this is the hot path of every fit
+    # (each line one new array: numpy reuses the temporaries of a chained expression)
+    if reuse is None or np.shape(reuse.a1x) != q.shape[:-1]:
+        a1x = p.e + p.l11 * np.cos(q[..., 0])
+        a1y = p.l11 * np.sin(q[..., 0])
+        dx = -p.e + p.l12 * np.cos(q[..., 1]) - a1x
+        dy = p.l12 * np.sin(q[..., 1]) - a1y
+        return a1x, a1y, dx, dy
+    # no new arrays: on this machine fresh memory costs about as much as the arithmetic
+    a1x, a1y, dx, dy = reuse.a1x, reuse.a1y, reuse.dx, reuse.dy
+    np.cos(q[..., 0], out=a1x)
+    a1x *= p.l11
+    a1x += p.e
+    np.sin(q[..., 0], out=a1y)
+    a1y *= p.l11
+    np.cos(q[..., 1], out=dx)
+    dx *= p.l12
+    dx += -p.e
+    dx -= a1x
+    np.sin(q[..., 1], out=dy)
+    dy *= p.l12
+    dy -= a1y
+    return a1x, a1y, dx, dy
+
+
+def _forward_parts(q: np.ndarray, p: FiveBarParams, reuse: ForwardTerms | None = None,
+                   ) -> tuple[np.ndarray, np.ndarray, ForwardTerms]:
+    """End points (..., 2), reach (...,) and the terms of forward() (see ForwardTerms)."""
+    q = np.asarray(q, dtype=float)
+    a1x, a1y, dx, dy = _elbow_terms(q, p, reuse)
+    dist2 = dx * dx + dy * dy
+    dist = np.sqrt(dist2)
+    positive = dist > 0
+    # np.where costs as much as a cos here: only where a distance is 0
+    safe = dist if positive.all() else np.where(positive, dist, 1.0)
+    # foot point along A1->A2 and height above it, on the right of A1->A2
+    along = (p.l21 ** 2 - p.l22 ** 2 + dist2) / (2.0 * safe)
+    h2 = p.l21 ** 2 - along * along
+    reach_ok = (h2 >= 0) & positive
+    h = np.sqrt(np.clip(h2, 0.0, None))
+    ux, uy = dx / safe, dy / safe
+    # written into the result's columns, kept as the terms' views (no arrays of their own)
+    c = np.empty(np.shape(dx) + (2,))
+    cx, cy = c[..., 0], c[..., 1]
+    np.add(a1x + along * ux, h * uy, out=cx)
+    np.subtract(a1y + along * uy, h * ux, out=cy)
+    return c, reach_ok, ForwardTerms(a1x, a1y, dx, dy, cx, cy)
+
+
+def _reach_status(reach_ok: np.ndarray) -> np.ndarray:
+    status = np.full(np.shape(reach_ok), UNREACHABLE, dtype=np.int8)
+    status[reach_ok] = OK
+    return status
+
+
 def forward(
     q: np.ndarray, p: FiveBarParams = NOMINAL, margin: float = DEFAULT_SINGULARITY_MARGIN,
     classify: bool = True,
@@ -195,27 +273,22 @@ def forward(
     With ``classify=False`` the singularity measures are skipped (status only tells reach):
     fits evaluate the model many times and check singularities once, on the result.
     """
-    q = np.asarray(q, dtype=float)
-    # component arrays, not stacked (..., 2) temporaries: this is the hot path of every fit
-    a1x = p.e + p.l11 * np.cos(q[..., 0])
-    a1y = p.l11 * np.sin(q[..., 0])
-    dx = -p.e + p.l12 * np.cos(q[..., 1]) - a1x
-    dy = p.l12 * np.sin(q[..., 1]) - a1y
-    dist2 = dx * dx + dy * dy
-    dist = np.sqrt(dist2)
-    safe = np.where(dist > 0, dist, 1.0)
-    # foot point along A1->A2 and height above it, on the right of A1->A2
-    along = (p.l21 ** 2 - p.l22 ** 2 + dist2) / (2.0 * safe)
-    h2 = p.l21 ** 2 - along * along
-    reach_ok = (h2 >= 0) & (dist > 0)
-    h = np.sqrt(np.clip(h2, 0.0, None))
-    ux, uy = dx / safe, dy / safe
-    c = np.stack([a1x + along * ux + h * uy, a1y + along * uy - h * ux], axis=-1)
+    c, reach_ok, _ = _forward_parts(q, p)
     if not classify:
-        status = np.where(reach_ok, OK, UNREACHABLE).astype(np.int8)
-        return KinematicsResult(c, status)
+        return KinematicsResult(c, _reach_status(reach_ok))
     ik, dk = singularity_measures(q, c, p)
     return KinematicsResult(c, _classify(reach_ok, ik, dk, margin), {'ik': ik, 'dk': dk})
+
+
+def forward_terms(q: np.ndarray, p: FiveBarParams = NOMINAL,
+                  reuse: ForwardTerms | None = None) -> tuple[KinematicsResult, ForwardTerms]:
+    """``forward(q, p, classify=False)`` and its intermediate terms, for the Jacobians at q.
+
+    ``reuse``: terms of an earlier call that the caller gives up; their elbow arrays are
+    overwritten when the shape fits (a fit's next evaluation then makes 4 arrays fewer).
+    """
+    c, reach_ok, terms = _forward_parts(q, p, reuse)
+    return KinematicsResult(c, _reach_status(reach_ok)), terms
 
 
 def inverse(
@@ -243,37 +316,48 @@ def inverse(
     return KinematicsResult(q, _classify(reach_ok, ik, dk, margin), {'ik': ik, 'dk': dk})
 
 
-def _closure_terms(q: np.ndarray, p: FiveBarParams, c: np.ndarray | None):
+def _closure_terms(q: np.ndarray, p: FiveBarParams, c: np.ndarray | None,
+                   terms: ForwardTerms | None):
     """cos/sin of q, u_i = C - A_i, and the responses w_i of dC to unit right-hand sides.
 
     Differentiating the closures |C - A_i|^2 = l2i^2 gives u_i . dC = rhs_i; solving the 2x2
     system in closed form, dC = rhs_1 w_1 + rhs_2 w_2. At a direct-kinematics singularity
-    (u_1 parallel to u_2) the responses are set to 0 rather than inf.
+    (u_1 parallel to u_2) the responses are set to 0 rather than inf. With ``terms``
+    (forward_terms at q and p) cos/sin come from the elbows forward computed, (A_i - M_i) / l1i,
+    which differs from cos/sin of q by rounding only (~1e-16 relative).
     """
-    q = np.asarray(q, dtype=float)
-    if c is None:
-        c = forward(q, p, classify=False).values
-    c1, s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
-    c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
-    u1x = c[..., 0] - (p.e + p.l11 * c1)
-    u1y = c[..., 1] - p.l11 * s1
-    u2x = c[..., 0] - (-p.e + p.l12 * c2)
-    u2y = c[..., 1] - p.l12 * s2
+    if terms is None:
+        q = np.asarray(q, dtype=float)
+        if c is None:
+            c = forward(q, p, classify=False).values
+        c1, s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
+        c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
+        u1x = c[..., 0] - (p.e + p.l11 * c1)
+        u1y = c[..., 1] - p.l11 * s1
+        u2x = c[..., 0] - (-p.e + p.l12 * c2)
+        u2y = c[..., 1] - p.l12 * s2
+    else:
+        t = terms
+        u1x, u1y = t.cx - t.a1x, t.cy - t.a1y
+        u2x, u2y = u1x - t.dx, u1y - t.dy          # C - A2 = (C - A1) - (A2 - A1)
+        c1, s1 = (t.a1x - p.e) / p.l11, t.a1y / p.l11                  # A1 - M1, M1 = (+e, 0)
+        c2, s2 = (t.a1x + t.dx + p.e) / p.l12, (t.a1y + t.dy) / p.l12  # M2 = (-e, 0)
     det = u1x * u2y - u1y * u2x
     good = np.abs(det) > 1e-300
-    inv_det = np.where(good, 1.0, 0.0) / np.where(good, det, 1.0)
+    inv_det = 1.0 / det if good.all() else np.where(good, 1.0, 0.0) / np.where(good, det, 1.0)
     w1 = (u2y * inv_det, -u2x * inv_det)
     w2 = (-u1y * inv_det, u1x * inv_det)
     return (c1, s1, c2, s2), (u1x, u1y, u2x, u2y), w1, w2
 
 
 def jacobian(q: np.ndarray, p: FiveBarParams = NOMINAL, c: np.ndarray | None = None,
-             ) -> np.ndarray:
+             terms: ForwardTerms | None = None) -> np.ndarray:
     """Analytic dC/dq, shape (..., 2, 2), at absolute joint angles q (..., 2).
 
-    ``c``: the end points forward(q, p) when the caller has them already.
+    ``c``: the end points forward(q, p) when the caller has them already; ``terms``: those of
+    forward_terms(q, p) (then q and c are not read again).
     """
-    (c1, s1, c2, s2), (u1x, u1y, u2x, u2y), w1, w2 = _closure_terms(q, p, c)
+    (c1, s1, c2, s2), (u1x, u1y, u2x, u2y), w1, w2 = _closure_terms(q, p, c, terms)
     rho1 = p.l11 * (u1y * c1 - u1x * s1)   # u1 . dA1/dtheta1
     rho2 = p.l12 * (u2y * c2 - u2x * s2)
     out = np.empty(np.shape(u1x) + (2, 2))
@@ -283,36 +367,64 @@ def jacobian(q: np.ndarray, p: FiveBarParams = NOMINAL, c: np.ndarray | None = N
     return out
 
 
-def param_jacobian(q: np.ndarray, p: FiveBarParams = NOMINAL, c: np.ndarray | None = None,
-                   ) -> np.ndarray:
-    """Analytic dC/d(PARAM_NAMES), shape (..., 2, 7), at joint angles q = home + dq.
+#: A right-hand side of param_jacobian_factors: an array (...,), a constant, or None (zero).
+Rhs = np.ndarray | float | None
 
-    The home angles enter through q (q_i = theta_i0 + dq_i), so dC/dtheta_i0 = dC/dq_i.
-    ``c``: the end points forward(q, p) when the caller has them already. Right-hand sides of
-    u_i . dC = u_i . dA_i + l2i dl2i, per parameter: theta_i0 -> u_i . dA_i/dtheta_i;
+
+def param_jacobian_factors(
+    q: np.ndarray, p: FiveBarParams = NOMINAL, c: np.ndarray | None = None,
+    terms: ForwardTerms | None = None,
+) -> tuple[list[tuple[Rhs, Rhs]], tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """``param_jacobian`` in factored form ``(rhs, w1, w2)``: per parameter j of PARAM_NAMES,
+    dC/dparam_j = rhs[j][0] * w1 + rhs[j][1] * w2, with w_i the (x, y) components (...,) of the
+    response of dC to a unit right-hand side of closure i (see ``_closure_terms``).
+
+    For callers that combine the columns or lay them out themselves (a fit's tied parameters,
+    its zero point, its own output array) without the (..., 2, 7) array between. Right-hand
+    sides of u_i . dC = u_i . dA_i + l2i dl2i, per parameter: theta_i0 -> u_i . dA_i/dtheta_i;
     e -> (u1x, -u2x) since motor 1 sits at (+e, 0) and motor 2 at (-e, 0); l1i -> u_i . (cos,
-    sin); l2i -> l2i.
+    sin); l2i -> l2i. ``c`` and ``terms`` as for ``param_jacobian``.
     """
-    q = np.asarray(q, dtype=float)
-    if q.ndim == 1:  # one pose: the writes below need array rows
-        return param_jacobian(q[None], p, None if c is None else np.asarray(c)[None])[0]
-    (c1, s1, c2, s2), (u1x, u1y, u2x, u2y), w1, w2 = _closure_terms(q, p, c)
+    (c1, s1, c2, s2), (u1x, u1y, u2x, u2y), w1, w2 = _closure_terms(q, p, c, terms)
     rho1 = p.l11 * (u1y * c1 - u1x * s1)
     rho2 = p.l12 * (u2y * c2 - u2x * s2)
     sig1 = u1x * c1 + u1y * s1
     sig2 = u2x * c2 + u2y * s2
-    # built parameter-major (contiguous rows, no temporaries), returned as a (..., 2, 7) view
-    buf = np.empty((7, 2) + np.shape(u1x))
-    for i in range(2):
-        np.multiply(rho1, w1[i], out=buf[0, i])
-        np.multiply(rho2, w2[i], out=buf[1, i])
-        np.multiply(u1x, w1[i], out=buf[2, i])
-        buf[2, i] -= u2x * w2[i]
-        np.multiply(sig1, w1[i], out=buf[3, i])
-        np.multiply(sig2, w2[i], out=buf[4, i])
-        np.multiply(p.l21, w1[i], out=buf[5, i])
-        np.multiply(p.l22, w2[i], out=buf[6, i])
+    rhs: list[tuple[Rhs, Rhs]] = [(rho1, None), (None, rho2), (u1x, -u2x), (sig1, None),
+                                  (None, sig2), (p.l21, None), (None, p.l22)]
+    return rhs, w1, w2
+
+
+def param_jacobian(q: np.ndarray, p: FiveBarParams = NOMINAL, c: np.ndarray | None = None,
+                   terms: ForwardTerms | None = None) -> np.ndarray:
+    """Analytic dC/d(PARAM_NAMES), shape (..., 2, 7), at joint angles q = home + dq.
+
+    The home angles enter through q (q_i = theta_i0 + dq_i), so dC/dtheta_i0 = dC/dq_i.
+    ``c``: the end points forward(q, p) when the caller has them already; ``terms``: those of
+    forward_terms(q, p) (then q and c are not read again). The columns are those of
+    ``param_jacobian_factors``.
+    """
+    rhs, w1, w2 = param_jacobian_factors(q, p, c, terms)
+    # built parameter-major (contiguous rows, no temporaries), returned as a (..., 2, 7) view;
+    # [k, i, ...] is a view even for one pose (0-d), so ufuncs can write into it
+    buf = np.empty((7, 2) + np.shape(w1[0]))
+    for k, (r1, r2) in enumerate(rhs):
+        for i in range(2):
+            combine_factors(r1, r2, w1[i], w2[i], buf[k, i, ...])
     return np.moveaxis(buf, (0, 1), (-1, -2))
+
+
+def combine_factors(r1: Rhs, r2: Rhs, w1: np.ndarray, w2: np.ndarray, out: np.ndarray,
+                    ) -> np.ndarray:
+    """``out`` = r1 * w1 + r2 * w2 (one component of a ``param_jacobian_factors`` column; None
+    terms left out, not both None), written into ``out``."""
+    if r1 is None:
+        assert r2 is not None
+        return np.multiply(r2, w2, out=out)
+    np.multiply(r1, w1, out=out)
+    if r2 is not None:
+        out += r2 * w2
+    return out
 
 
 def check_points(

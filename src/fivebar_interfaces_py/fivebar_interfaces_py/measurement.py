@@ -31,5 +31,9 @@ def to_measurement_frame(points: np.ndarray, mode: str, zero_point: np.ndarray |
         if zero_point is None:
             raise ValueError('displacement mode needs the zero point')
         v = v - np.asarray(zero_point, dtype=float)
+    if rotation == 0.0:
+        # R(0) = I: the same readings without the (..., 2) @ (2, 2) product, a BLAS call (its
+        # threads then spin on the cores a fit needs) that costs more than the rest here
+        return v if mode == DISPLACEMENT else v.copy()
     # row vectors: (R^T v^T)^T = v R
     return v @ rotation_matrix(rotation)

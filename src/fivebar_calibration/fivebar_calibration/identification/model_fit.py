@@ -23,7 +23,9 @@ reading's standard deviation when one is given, flattened as (x_0, y_0, x_1, y_1
     least_squares(residuals, problem.x0, jac=jacobian, args=(problem,))
 
 Everything is vectorised over the points; one forward call covers the points and the zero point,
-and the Jacobian at the x of the last residuals reuses that forward call. ``jacobian_pm`` is the
+and the Jacobian at the x of the last residuals reuses that forward call and its terms (elbows
+and end points: ``kinematics.forward_terms``; the Jacobian is written from the kinematics'
+factors, ``param_jacobian_factors``, straight into its final layout). ``jacobian_pm`` is the
 Jacobian parameter-major, (p, 2N) C-contiguous, the form Gauss-Newton works with (J^T J and
 J^T r as BLAS products); ``jacobian`` is its transpose, a view in Fortran order.
 """
@@ -197,10 +199,14 @@ def _forward(x: np.ndarray, problem: FitProblem):
     if problem._cache.get('key') != key:
         p, rot = problem.params(x)
         q = _joint_angles(problem, p)
-        # reach only: singularity measures are not needed on every evaluation
-        res = kin.forward(q, p, classify=False)
+        # reach only: singularity measures are not needed on every evaluation; the terms
+        # (elbow, A1 -> A2, end point) serve the Jacobian at the same x, and the last x's
+        # terms (held by this cache only, its key dropped first) give their arrays to the new
+        problem._cache.pop('key', None)
+        res, terms = kin.forward_terms(q, p, reuse=problem._cache.pop('terms', None))
         problem._cache.clear()
-        problem._cache.update(key=key, p=p, rot=rot, q=q, c=res.values, status=res.status)
+        problem._cache.update(key=key, p=p, rot=rot, q=q, c=res.values, status=res.status,
+                              terms=terms)
     c = problem._cache
     return c['p'], c['rot'], c['c'], c['status']
 
@@ -208,10 +214,6 @@ def _forward(x: np.ndarray, problem: FitProblem):
 def _readings(problem: FitProblem, c: np.ndarray, rot: float) -> np.ndarray:
     n = problem.n_points
     zero = c[n] if problem.mode == meas_eq.DISPLACEMENT else None
-    if rot == 0.0:
-        # R(0) = I: the same readings without the (N, 2) @ (2, 2) product, a BLAS call whose
-        # worker threads then spin on the cores the fit needs (2-3 x slower fits under load)
-        return c[:n] - zero if zero is not None else c[:n].copy()
     return meas_eq.to_measurement_frame(c[:n], problem.mode, zero, rot)
 
 
@@ -234,29 +236,43 @@ def residuals(x: np.ndarray, problem: FitProblem) -> np.ndarray:
     return r.ravel()
 
 
+def _side(terms) -> kin.Rhs:
+    """Sum of one side's right-hand sides of tied parameters (None: all zero)."""
+    total: kin.Rhs = None
+    for t in terms:
+        if t is not None:
+            total = t if total is None else total + t
+    return total
+
+
+def _part(r: kin.Rhs, rows: slice) -> kin.Rhs:
+    return r[rows] if isinstance(r, np.ndarray) else r
+
+
 def _reading_jacobian(x: np.ndarray, problem: FitProblem, out: np.ndarray) -> None:
     """Write the unweighted dh/dx into ``out``, (p, 2, N) of any strides (the layout the caller
-    needs is written directly: no copies of the (p, 2, N) array between the kinematics' result
-    and the caller's)."""
+    needs is written directly from the kinematics' factors, ``param_jacobian_factors``: each
+    free column once, tied links combined and the zero point taken off as it is written)."""
     p, rot, c, _ = _forward(x, problem)
     n = problem.n_points
-    jp = kin.param_jacobian(problem._cache['q'], p, c)             # (N[+1], 2, 7)
-    # parameter-major (7, 2, N[+1]): param_jacobian builds its result that way (a view back)
-    jpm = np.moveaxis(jp, (-1, -2), (0, 1))
+    cache = problem._cache
+    rhs, w1, w2 = kin.param_jacobian_factors(cache['q'], p, c, terms=cache['terms'])
     tie = problem.tie                                               # (8, p), 0/1 entries
     disp = problem.mode == meas_eq.DISPLACEMENT
+    pts, zero = slice(0, n), slice(n, n + 1)
     for k in range(tie.shape[1]):
         slots = np.flatnonzero(tie[:7, k])
         if slots.size == 0:   # the frame rotation: no effect on the points themselves
             out[k] = 0.0
             continue
-        col = jpm[slots[0]]
-        for slot in slots[1:]:   # a tied pair (l1, l2) moves both links
-            col = col + jpm[slot]
-        if disp:   # the reading is relative to the zero point
-            np.subtract(col[:, :n], col[:, n:], out=out[k])
-        else:
-            out[k] = col
+        # a tied pair (l1, l2) moves both links: their right-hand sides add
+        r1, r2 = _side(rhs[s][0] for s in slots), _side(rhs[s][1] for s in slots)
+        for i in range(2):
+            kin.combine_factors(_part(r1, pts), _part(r2, pts), w1[i][pts], w2[i][pts],
+                                out[k, i])
+            if disp:   # the reading is relative to the zero point
+                out[k, i] -= kin.combine_factors(_part(r1, zero), _part(r2, zero),
+                                                 w1[i][zero], w2[i][zero], np.empty(1))
     v = c[:n] - c[n] if disp else c[:n]
     if rot != 0.0 or np.any(tie[7]):
         # rows are read as v R (measurement.py): d(v R) = dv R, and d(v R)/dphi = v dR/dphi
