@@ -7,6 +7,7 @@
     resolution: 1.0e-9              # m
     beam_misalignment: 0.0          # rad, added to the sim_profile's frame_rotation
     rate: 100.0                     # Hz
+    diagnostics_period: 1.0         # s, /diagnostics (and on every change); read only
     beam_interrupted: false         # fault injection
     seed: -1                        # -1 = fresh entropy
     sim_profile: ''                 # give the driver's profile to see its frame_rotation

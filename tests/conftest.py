@@ -8,6 +8,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+# participants announce themselves every 0.25 s, not 3 s (the file says why); read by Fast DDS
+# when this process and every node it starts create their first participant
+os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
+                      str(Path(__file__).with_name('fastdds_discovery.xml')))
 
 from rosutil import NodeProcess, RosHarness, allocate_domain, ros_env  # noqa: E402
 

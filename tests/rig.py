@@ -39,18 +39,24 @@ TRUTH = {  # config/sim_profiles
     'paper_simulation': ([0.6981317007977318, 2.443460952792061], [0.02497, 0.07003, 0.09997]),
 }
 GEOMETRY = (names.P_HOME_POSITION, names.P_LINK_LENGTHS)
+#: The fast rig's driver and interferometer rate (Hz). Each rig's three processes spend CPU in
+#: proportion to it (every message is a Python callback), and two rigs share the 2 cores.
+RIG_RATE = 250.0
+#: The fast rig's time scale: robot seconds per wall second.
+RIG_TIME_SCALE = 200.0
 
 
-def driver_args(profile: str = 'paper_experiment', time_scale: float = 200.0, rate: float = 500.0,
-                *extra: str) -> list[str]:
+def driver_args(profile: str = 'paper_experiment', time_scale: float = RIG_TIME_SCALE,
+                rate: float = RIG_RATE, *extra: str) -> list[str]:
     return ['--ros-args', '--params-file', str(CONFIG / 'driver.yaml'), '-p',
             f'sim_profile:={profile}', '-p', f'time_scale:={time_scale}', '-p',
             f'publish_rate:={rate}', '-p', 'sim_seed:=1', *extra]
 
 
-def interferometer_args(rate: float = 500.0, *extra: str) -> list[str]:
+def interferometer_args(rate: float = RIG_RATE, *extra: str) -> list[str]:
+    # diagnostics every 0.1 s: a calibration waits for one newer than its last reading, twice
     return ['--ros-args', '--params-file', str(CONFIG / 'interferometer.yaml'), '-p',
-            f'rate:={rate}', '-p', 'seed:=5', *extra]
+            f'rate:={rate}', '-p', 'seed:=5', '-p', 'diagnostics_period:=0.1', *extra]
 
 
 def calibration_args(out: Path | None, *extra: str) -> list[str]:
@@ -77,7 +83,7 @@ class Procs:
 
 
 def start_rig(spawn, ns: str = '', profile: str = 'paper_experiment', out: Path | None = None,
-              time_scale: float = 200.0, rate: float = 500.0, cal_extra=(), env=None,
+              time_scale: float = RIG_TIME_SCALE, rate: float = RIG_RATE, cal_extra=(), env=None,
               drv_extra=(), ifm_extra=()) -> Procs:
     ns_args = ['-r', f'__ns:={ns}'] if ns else []
     drv = spawn('fivebar_driver', 'driver', *driver_args(profile, time_scale, rate, *ns_args,

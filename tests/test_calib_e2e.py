@@ -14,6 +14,8 @@ import pytest
 from rig import (
     CAL_CONFIG,
     NOMINAL_HOME,
+    RIG_RATE,
+    RIG_TIME_SCALE,
     TRUTH,
     Calibration,
     driver_args,
@@ -95,7 +97,8 @@ def test_good_path_adopts_near_truth_values_writes_files_and_refuses_a_second_st
     assert drv.stop() == 0
     n_status = len(cal.status)
     spawn('fivebar_driver', 'driver', *driver_args(
-        'paper_experiment', 200.0, 500.0, '-p', f'calibration_file:={files["calibration_yaml"]}'))
+        'paper_experiment', RIG_TIME_SCALE, RIG_RATE, '-p',
+        f'calibration_file:={files["calibration_yaml"]}'))
     ros.wait(lambda: len(cal.status) > n_status, 30, 'the restarted driver status')
     loaded = conversions.diagnostic_values(cal.status[-1])['calibration_file_status']
     assert loaded.startswith('loaded'), loaded

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from rig import NOMINAL_HOME, Calibration, driver_args, start_rig
+from rig import NOMINAL_HOME, RIG_RATE, RIG_TIME_SCALE, Calibration, driver_args, start_rig
 from std_srvs.srv import Trigger
 from test_driver_ros import Rig, pose_msg
 
@@ -33,9 +33,9 @@ RECORD = (names.P_HOME_POSITION, names.P_LINK_LENGTHS, names.P_CALIBRATION_ID,
           names.P_CALIBRATION_DATE, names.P_CALIBRATION_ROBOT_ID,
           names.P_CALIBRATION_SWITCH_TO_INDEX, names.P_CALIBRATED_REGION)
 #: The second run of the lease test: a lease of 8 s, and a verification after adoption long
-#: enough to be hit (6 held-out points of 250 samples at 500 Hz: about 3 s of the lease).
+#: enough to be hit (6 held-out points of 125 samples at the rig's 250 Hz: about 3 s of the lease).
 LONG_VERIFICATION = {names.P_CAL_LEASE: 8.0, names.P_CAL_VERIFY_POINTS: 6,
-                     names.P_CAL_SAMPLES: 250, names.P_CAL_SERVICE_TIMEOUT: 3.0}
+                     names.P_CAL_SAMPLES: 125, names.P_CAL_SERVICE_TIMEOUT: 3.0}
 P = 2.0 * math.pi / 64   # index period, rad
 #: The slip test's sensor and calibration: absolute mode. corrected_pose is an absolute
 #: position, and a calibration from displacements determines the model's absolute offset less
@@ -138,7 +138,7 @@ class Restarts:
         self.driver.stop()
         n = len(self.rig.status)
         self.driver = self.spawn('fivebar_driver', 'driver', *driver_args(
-            'slip_plus_one', 200.0, 500.0, '-p', f'robot_id:={robot}', '-p',
+            'slip_plus_one', RIG_TIME_SCALE, RIG_RATE, '-p', f'robot_id:={robot}', '-p',
             f'calibration_file:={calibration_file}', *extra))
         self.ros.wait(lambda: len(self.rig.status) > n, 30, 'the restarted driver status')
         return self.rig.values()

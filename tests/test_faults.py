@@ -12,8 +12,8 @@ unreachable plan, 10 the index-risk warning, 11 a plan that cannot identify) run
 against the fake rig: tests/test_procedure.py and tests/test_calibration_node_fake.py; the
 driver's own refusals (6, 10) in test_driver_ros.py. See the table in docs/FAULTS.md.
 
-Fast rig (time_scale 200, 500 Hz), small grids; mid-sweep faults wait for the progress topic to
-show point k (or k rows on disk), never for a time.
+Fast rig (time_scale 200, 250 Hz: rig.RIG_RATE), small grids; mid-sweep faults wait for the
+progress topic to show point k (or k rows on disk), never for a time.
 """
 
 from __future__ import annotations
@@ -32,6 +32,8 @@ from geometry_msgs.msg import PointStamped
 from rig import (
     NOMINAL_HOME,
     NOMINAL_LENGTHS,
+    RIG_RATE,
+    RIG_TIME_SCALE,
     TRUTH,
     Calibration,
     Client,
@@ -50,10 +52,10 @@ from fivebar_interfaces_py import conversions, names, qos
 pytestmark = pytest.mark.ros
 
 NOMINAL = {names.P_HOME_POSITION: NOMINAL_HOME, names.P_LINK_LENGTHS: NOMINAL_LENGTHS}
-#: A sweep long enough to hit in the middle whatever the load (25 points of 50 samples at
-#: 500 Hz: about 3 s), no plots. The sample timeout is where a killed interferometer is seen
+#: A sweep long enough to hit in the middle whatever the load (25 points of 25 samples at
+#: 250 Hz: about 3 s), no plots. The sample timeout is where a killed interferometer is seen
 #: (case 2); 2 s, not less: on two loaded cores a live sensor's samples can pause for 0.5 s.
-SWEEP = ('-p', 'grid_size:=5', '-p', 'samples_per_point:=50', '-p', 'plots:=false', '-p',
+SWEEP = ('-p', 'grid_size:=5', '-p', 'samples_per_point:=25', '-p', 'plots:=false', '-p',
          'sample_timeout:=2.0', '-p', 'verify_points:=2')
 #: The run after the fault: small and quick (9 points of 5 samples).
 AGAIN = {'grid_size': 3, 'samples_per_point': 5, 'verify_points': 1}
@@ -160,7 +162,7 @@ def test_3_driver_killed_mid_sweep_fails_and_a_restarted_driver_loads_the_last_g
     procs = start_rig(spawn, out=out, cal_extra=SWEEP)
     cal = Calibration(ros)
     good = again(cal)   # a good calibration first: the file a restarted driver must load
-    for r in ros.set_parameters(cal.node, {'grid_size': 5, 'samples_per_point': 50}):
+    for r in ros.set_parameters(cal.node, {'grid_size': 5, 'samples_per_point': 25}):
         assert r.successful, r.reason
     good_values = cal.driver_params()
     good_file = (out / 'calibration.yaml').read_text()
@@ -174,7 +176,8 @@ def test_3_driver_killed_mid_sweep_fails_and_a_restarted_driver_loads_the_last_g
     assert (out / 'calibration.yaml').read_text() == good_file   # never a failed run's values
     n = len(cal.status)
     spawn('fivebar_driver', 'driver', *driver_args(
-        'paper_experiment', 200.0, 500.0, '-p', f'calibration_file:={out / "calibration.yaml"}'))
+        'paper_experiment', RIG_TIME_SCALE, RIG_RATE, '-p',
+        f'calibration_file:={out / "calibration.yaml"}'))
     ros.wait(lambda: len(cal.status) > n, 30, 'the restarted driver status')
     loaded = cal.driver_values()['calibration_file_status']
     assert loaded.startswith('loaded'), loaded

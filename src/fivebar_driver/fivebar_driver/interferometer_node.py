@@ -49,7 +49,6 @@ SUMMARY = ('interferometer: two-axis position sensor (the sim backend: a simulat
 #: publish_rate is 1 Hz; a driver restarted under load can take seconds to be matched again).
 #: Below the calibration's default service_timeout (5 s), which waits for this answer.
 ZERO_TIMEOUT = 4.0
-DIAGNOSTICS_PERIOD = 1.0  # s; also published on every change
 #: Every parameter any interferometer node may declare, for -h.
 ALL_PARAMS = hardware.all_params(hardware.SENSOR_BACKENDS, params.INTERFEROMETER_PARAMS)
 
@@ -91,8 +90,8 @@ class InterferometerNode(Node):
                             callback_group=ReentrantCallbackGroup())
         self.timer: Timer | None = None
         self._start_timer()
-        self.diag_timer: Timer | None = self.create_timer(DIAGNOSTICS_PERIOD,
-                                                          self._publish_diagnostics_now)
+        self.diag_timer: Timer | None = self.create_timer(
+            self._value(names.P_DIAGNOSTICS_PERIOD), self._publish_diagnostics_now)
         self._publish_diagnostics(force=True)
         self.get_logger().info(
             f'ready: {self.hardware.label}, mode {self._value(names.P_MODE)}, rate '

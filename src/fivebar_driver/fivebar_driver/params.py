@@ -189,6 +189,11 @@ INTERFEROMETER_PARAMS = (
               'displacement (since the last ~/zero) or absolute (base-frame positions)',
               choices=measurement.MODES),
     ParamSpec(names.P_RATE, 100.0, 'sample rate of measured_position', 'Hz', (0.1, 2000.0)),
+    # a calibration waits for diagnostics newer than its last reading (no beam break unseen):
+    # up to one period, twice a run
+    ParamSpec(names.P_DIAGNOSTICS_PERIOD, 1.0,
+              'period of /diagnostics (also published on every change)', 's', (0.05, 10.0),
+              read_only=True),
 )
 
 #: Parameters of the simulated interferometer (backend 'sim'), declared only for that backend.

@@ -94,6 +94,7 @@ P_NOISE_SIGMA = 'noise_sigma'            # double[2], m
 P_RESOLUTION = 'resolution'              # double, m
 P_MISALIGNMENT = 'beam_misalignment'     # double, rad
 P_RATE = 'rate'                          # double, Hz
+P_DIAGNOSTICS_PERIOD = 'diagnostics_period'   # double, s (read only)
 P_BEAM_INTERRUPTED = 'beam_interrupted'  # bool (fault injection)
 P_SEED = 'seed'                          # int: noise seed, -1 = fresh entropy
 
