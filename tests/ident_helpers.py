@@ -1,4 +1,10 @@
-"""Shared helpers of the identification tests: seeded synthetic sweeps."""
+"""Shared helpers of the identification tests: seeded synthetic sweeps, the CLIs in-process."""
+
+import contextlib
+import io
+import os
+import subprocess
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -16,6 +22,19 @@ def sweep(mode='displacement', noise=0.0, seed=0, true=None, targets=None, **kw)
     return simulate_sweep(paper_truth(False) if true is None else true,
                           paper_grid() if targets is None else targets, mode=mode, noise=noise,
                           rng=np.random.default_rng(seed), **kw)
+
+
+def run_main(main: Callable[[Sequence[str]], int], *args: str,
+             cwd=None) -> subprocess.CompletedProcess:
+    """A command-line tool's ``main`` (what its installed entry point calls) run in this
+    process with ``args``: its exit code, stdout and stderr as a CompletedProcess. Argument and
+    file handling need no process of their own; each tool's installed executable is run as a
+    process by one test of its own (test_identify_cli.test_installed_entry_point, ...)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.chdir(cwd or os.getcwd()), contextlib.redirect_stdout(out), \
+            contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
 
 
 def scaled(sw: Sweep, targets=1.0, dq=1.0, meas=1.0, std=1.0) -> Sweep:

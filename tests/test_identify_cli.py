@@ -3,12 +3,12 @@
 import json
 import os
 import subprocess
-import sys
 
 import numpy as np
 import pytest
-from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, scaled, sweep
+from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, run_main, scaled, sweep
 
+from fivebar_calibration import identify_cli
 from fivebar_calibration.identification import DEFAULT_PARAM_SET
 from fivebar_calibration.study import simulate_sweep
 from fivebar_calibration.sweep_csv import make_meta, write_sweep
@@ -16,8 +16,8 @@ from fivebar_interfaces_py import kinematics as kin
 
 
 def run(*args, cwd=None):
-    return subprocess.run([sys.executable, '-m', 'fivebar_calibration.identify_cli', *args],
-                          capture_output=True, text=True, cwd=cwd, timeout=120)
+    """``identify`` in this process (test_installed_entry_point runs the executable)."""
+    return run_main(identify_cli.main, *args, cwd=cwd)
 
 
 @pytest.fixture(scope='module')

@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 import threading
 from collections import Counter
 from pathlib import Path
@@ -15,11 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fake_rig import PAPER_EXPERIMENT, FakeRig
+from ident_helpers import run_main
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from test_procedure import calibrate, settings
 
-from fivebar_calibration import bag_read, persist, sampling
+from fivebar_calibration import bag_read, identify_cli, persist, sampling
 from fivebar_calibration.bag_record import BagRecorder
 from fivebar_calibration.recording import BagTopics
 from fivebar_calibration.rig_port import CANCELLED, FAILED, SWEEPING
@@ -31,8 +31,8 @@ TOPICS = BagTopics()
 
 
 def identify(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, '-m', 'fivebar_calibration.identify_cli', *args],
-                          capture_output=True, text=True, timeout=120)
+    """``identify`` in this process (its executable: test_identify_cli)."""
+    return run_main(identify_cli.main, *args)
 
 
 @pytest.fixture(scope='module')

@@ -1,11 +1,11 @@
 """The Monte Carlo study: a small run of the core and of the CLI."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
+from ident_helpers import run_main
 
+from fivebar_calibration import study_cli
 from fivebar_calibration.study import CASES, run_study, simulate_sweep
 
 
@@ -48,17 +48,13 @@ def test_simulated_std_column():
 
 
 def test_cli_json_and_errors():
-    cmd = [sys.executable, '-m', 'fivebar_calibration.study_cli']
-    p = subprocess.run(cmd + ['--trials', '2', '--cases', '0.001', '--json'],
-                       capture_output=True, text=True, timeout=120)
+    p = run_main(study_cli.main, '--trials', '2', '--cases', '0.001', '--json')
     assert p.returncode == 0, p.stderr
     d = json.loads(p.stdout)
     assert d['trials'] == 2 and len(d['rows']) == 2 * 2 * 2
-    p = subprocess.run(cmd + ['--trials', '1', '--cases', '0.01'], capture_output=True,
-                       text=True, timeout=120)
+    p = run_main(study_cli.main, '--trials', '1', '--cases', '0.01')
     assert p.returncode == 0 and 'RMSE/CRB' in p.stdout
-    bad = subprocess.run(cmd + ['--cases', 'loud'], capture_output=True, text=True,
-                         timeout=60)
+    bad = run_main(study_cli.main, '--cases', 'loud')
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
     assert 'Traceback' not in bad.stderr
     assert set(CASES) == {'0', '0.01', '0.001', '0+dL', '0.01+dL', '0.001+dL'}
