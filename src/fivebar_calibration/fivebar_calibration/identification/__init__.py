@@ -36,23 +36,51 @@ covariance, chi-square, Table III figures), ``results`` (the report types),
 ``identifiability``, ``validation``, ``pose_selection``.
 """
 
-from .facade import (
-    IdentificationError,
-    IdentificationReport,
-    MethodResult,
-    build_problem,
-    identify,
-    position_errors,
-    reading_residuals,
-    target_errors,
-)
-from .identifiability import Identifiability, assess
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
 from .methods import DEFAULT_METHOD, METHODS
 from .param_sets import DEFAULT as DEFAULT_PARAM_SET
 from .param_sets import PARAM_SETS, ParamSet
-from .pose_selection import PoseSelection, select_from_jacobian, select_poses
-from .statistics import Adequacy
-from .validation import ValidationResult, holdout, kfold
+
+if TYPE_CHECKING:
+    from .facade import (
+        IdentificationError,
+        IdentificationReport,
+        MethodResult,
+        build_problem,
+        identify,
+        position_errors,
+        reading_residuals,
+        target_errors,
+    )
+    from .identifiability import Identifiability, assess
+    from .pose_selection import PoseSelection, select_from_jacobian, select_poses
+    from .statistics import Adequacy
+    from .validation import ValidationResult, holdout, kfold
+
+#: Where each name of the facade lives. They load on first use (PEP 562): the registries above
+#: are all that a node needs to declare its parameters, and importing the fit (scipy.optimize,
+#: scipy.stats: ~0.8 s) waits for the first identification.
+_LAZY = {
+    **dict.fromkeys(('IdentificationError', 'IdentificationReport', 'MethodResult',
+                     'build_problem', 'identify', 'position_errors', 'reading_residuals',
+                     'target_errors'), 'facade'),
+    **dict.fromkeys(('Identifiability', 'assess'), 'identifiability'),
+    **dict.fromkeys(('PoseSelection', 'select_from_jacobian', 'select_poses'),
+                    'pose_selection'),
+    'Adequacy': 'statistics',
+    **dict.fromkeys(('ValidationResult', 'holdout', 'kfold'), 'validation'),
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    value = getattr(import_module(f'.{module}', __name__), name)
+    globals()[name] = value
+    return value
 
 __all__ = [
     'DEFAULT_METHOD', 'DEFAULT_PARAM_SET', 'METHODS', 'PARAM_SETS', 'ParamSet', 'Adequacy',

@@ -21,7 +21,13 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import stats
+
+
+def _stats() -> Any:
+    """scipy.stats, imported at first use (~0.6 s): the report's error figures (``error_stats``)
+    need only numpy, and a calibration node imports them at start."""
+    from scipy import stats
+    return stats
 
 
 def _check(resid: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -54,7 +60,7 @@ def nlparci(x: np.ndarray, resid: np.ndarray, jac: np.ndarray,
     mse = float(r @ r) / dof
     r_inv = _r_inverse(j)
     v = np.sum(r_inv ** 2, axis=1) * mse
-    delta = np.sqrt(v) * stats.t.ppf(1.0 - alpha / 2.0, dof)
+    delta = np.sqrt(v) * _stats().t.ppf(1.0 - alpha / 2.0, dof)
     x = np.asarray(x, dtype=float)
     return np.column_stack([x - delta, x + delta])
 
@@ -81,7 +87,7 @@ def correlation(cov: np.ndarray) -> np.ndarray:
 def intervals_from_cov(x: np.ndarray, cov: np.ndarray, dof: int,
                        alpha: float = 0.05) -> np.ndarray:
     """t intervals x +- t_{1-alpha/2, dof} sqrt(diag(cov)), (p, 2)."""
-    delta = np.sqrt(np.maximum(np.diag(cov), 0.0)) * stats.t.ppf(1.0 - alpha / 2.0, max(dof, 1))
+    delta = np.sqrt(np.maximum(np.diag(cov), 0.0)) * _stats().t.ppf(1.0 - alpha / 2.0, max(dof, 1))
     return np.column_stack([x - delta, x + delta])
 
 
@@ -116,15 +122,15 @@ def chi2_test(normalized_resid: np.ndarray | None, n_free: int,
     if dof < 1:
         return Chi2Test(False, message='no degrees of freedom left for the chi-square test')
     chi2 = float(r @ r)
-    p = float(stats.chi2.sf(chi2, dof))
+    p = float(_stats().chi2.sf(chi2, dof))
     red = chi2 / dof
     if p < alpha:
         return Chi2Test(True, chi2, dof, red, p, False,
                         f'model inadequate: residuals are {np.sqrt(red):.3g} x the measurement '
                         f'noise (chi2 = {chi2:.4g}, dof = {dof}, p = {p:.2g})')
-    if stats.chi2.cdf(chi2, dof) < alpha:
+    if _stats().chi2.cdf(chi2, dof) < alpha:
         msg = (f'residuals are smaller than the stated noise ({np.sqrt(red):.3g} x, '
-               f'p = {stats.chi2.cdf(chi2, dof):.2g}): the std column overstates the noise')
+               f'p = {_stats().chi2.cdf(chi2, dof):.2g}): the std column overstates the noise')
         return Chi2Test(True, chi2, dof, red, p, True, msg)
     return Chi2Test(True, chi2, dof, red, p, True,
                     f'residuals consistent with the measurement noise (chi2/dof = {red:.3g}, '
