@@ -2,7 +2,7 @@
 """The paper's Table III against a simulated robot with errors outside the model (issue 11).
 
     source scripts/env.sh && python bench/bench_table3.py [--profile paper_realistic]
-        [--seed 7] [--sigma 1e-6] [--settle 2.0] [--no-alone]
+        [--seed 7] [--sigma 1e-6] [--settle 2.0] [--approach direct] [--no-alone]
 
 Calibrates the profile's robot as the paper did: a 7 x 7 grid over +-25 mm around home, 50
 samples a point, displacement interferometer zeroed at home; iterative (home), regression
@@ -52,7 +52,8 @@ def calibrate(profile: SimProfile, args, method: str, param_set: str) -> dict:
     with tempfile.TemporaryDirectory(prefix='fivebar-table3-') as out:
         s = cfg.Settings(grid_size=7, half_width=0.025, samples_per_point=50, verify_points=49,
                          settle_time=args.settle, method=method, param_set=param_set,
-                         output_dir=out, plots=False, record_bag=False)
+                         output_dir=out, plots=False, record_bag=False,
+                         approach=args.approach)
         _, result = run_procedure(rig, s, '/bench_table3')
     if not result.get('success'):
         raise SystemExit(f'calibration failed ({method}, {param_set}): {result["message"]}')
@@ -123,6 +124,8 @@ def main(argv=None) -> int:
     p.add_argument('--sigma', type=float, default=1e-6,
                    help='interferometer noise per axis and sample, m (default 1 um: room air)')
     p.add_argument('--settle', type=float, default=2.0, help='settle time per point, s')
+    p.add_argument('--approach', default='direct', choices=('direct', 'unidirectional'),
+                   help="the sweep's approach (the calibration node's approach parameter)")
     p.add_argument('--no-alone', action='store_true', help='skip the errors-alone table')
     args = p.parse_args(argv)
     profile = load_profile(args.profile)
