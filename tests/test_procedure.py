@@ -307,6 +307,27 @@ def test_the_procedure_module_imports_without_rclpy(tmp_path):
     assert out.returncode == 0 and out.stdout.strip() == 'ok', out.stderr
 
 
+def test_the_registries_load_without_the_fit_and_every_lazy_name_resolves():
+    """A calibration node's start-up (settings, run_record and the report import the
+    registries) does not load scipy.optimize / scipy.stats; each name of the facade resolves on
+    first use."""
+    import subprocess
+    import sys
+    code = ('import sys\n'
+            'import fivebar_calibration.settings, fivebar_calibration.run_record\n'
+            'assert "scipy.optimize" not in sys.modules and "scipy.stats" not in sys.modules\n'
+            'from fivebar_calibration import identification as ident\n'
+            'eager = {"DEFAULT_METHOD", "DEFAULT_PARAM_SET", "METHODS", "PARAM_SETS", '
+            '"ParamSet"}\n'
+            'assert set(ident.__all__) == eager | set(ident._LAZY), ident.__all__\n'
+            'missing = [n for n in ident.__all__ if getattr(ident, n, None) is None]\n'
+            'assert not missing, missing\n'
+            'print("ok")\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0 and out.stdout.strip() == 'ok', out.stderr
+
+
 def test_runs_back_to_back_on_one_rig_after_cancel_and_failure(tmp_path):
     rig = FakeRig()
     outcomes = []

@@ -128,9 +128,10 @@ def chi2_test(normalized_resid: np.ndarray | None, n_free: int,
         return Chi2Test(True, chi2, dof, red, p, False,
                         f'model inadequate: residuals are {np.sqrt(red):.3g} x the measurement '
                         f'noise (chi2 = {chi2:.4g}, dof = {dof}, p = {p:.2g})')
-    if _stats().chi2.cdf(chi2, dof) < alpha:
+    low = float(_stats().chi2.cdf(chi2, dof))
+    if low < alpha:
         msg = (f'residuals are smaller than the stated noise ({np.sqrt(red):.3g} x, '
-               f'p = {_stats().chi2.cdf(chi2, dof):.2g}): the std column overstates the noise')
+               f'p = {low:.2g}): the std column overstates the noise')
         return Chi2Test(True, chi2, dof, red, p, True, msg)
     return Chi2Test(True, chi2, dof, red, p, True,
                     f'residuals consistent with the measurement noise (chi2/dof = {red:.3g}, '
