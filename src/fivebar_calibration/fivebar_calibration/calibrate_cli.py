@@ -66,10 +66,16 @@ class Interrupted(KeyboardInterrupt):
 
 
 class Interrupts:
-    """SIGINT and SIGTERM, handled alike: the first raises ``Interrupted`` in the main thread
-    (where the command cancels and waits for the outcome); every later one, and any after
-    ``quiet()`` (the outcome is known, or being waited for), is only noted, so a script's
-    cleanup signalling the whole group cannot break the shutdown off."""
+    """SIGINT and SIGTERM, handled alike. Until ``quiet()`` the first raises ``Interrupted`` in
+    the main thread; every later one, and any after ``quiet()``, is only noted (``event``,
+    ``signal``), so a script's cleanup signalling the whole group cannot break the shutdown off.
+
+    A command calls ``quiet()`` as soon as it has threads of its own (the executor's, the
+    run's) and from then on polls ``event`` in its waits (``interrupted()``). An exception
+    raised into the main thread while it waits on a lock that those threads share can leave
+    the lock released under its holder (a ``with`` block is not signal-safe in CPython): the
+    run's thread and the cancel then deadlock. Seen once as a ``calibrate --once`` that never
+    exited after Ctrl-C."""
 
     def __init__(self) -> None:
         self.signal: str | None = None
@@ -83,6 +89,9 @@ class Interrupts:
 
     def quiet(self) -> None:
         self._raising = False
+
+    def interrupted(self) -> bool:
+        return self.event.is_set()
 
     def _on_signal(self, signum, _frame) -> None:
         if self.signal is None:
@@ -241,8 +250,9 @@ def run_node(ros_args: list[str]) -> int:
     try:
         _init(ros_args)
         node = CalibrationNode()
+        INTERRUPTS.quiet()   # threads from here on: polled, never raised (Interrupts)
         spinner = spin(node)
-        while not spinner.wait(0.2):
+        while not spinner.wait(0.2) and not INTERRUPTS.interrupted():
             pass
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -290,27 +300,39 @@ class OnceRun:
                 self.node = CalibrationNode()
             except ValueError as exc:
                 return emit(Outcome(EXIT_USAGE, str(exc)), self.args.json)
+            INTERRUPTS.quiet()   # threads from here on: polled, never raised (Interrupts)
             self.spinner = spin(self.node)
             return self._calibrate()
-        except Interrupted:
-            self.bar.close()
-            return emit(self._settle('interrupted', EXIT_INTERRUPTED), self.args.json)
+        except Interrupted:   # while rclpy started or the node was made: no run yet
+            return self._interrupted()
         finally:
             INTERRUPTS.quiet()
             shutdown(self.spinner, self.node)
 
+    def _interrupted(self) -> int:
+        self.bar.close()
+        return emit(self._settle('interrupted', EXIT_INTERRUPTED), self.args.json)
+
     def _calibrate(self) -> int:
         node, args = self.node, self.args
         assert node is not None   # main() made it before calling this
-        missing = node.wait_for_rig(args.wait)
-        if missing:
-            return emit(Outcome(EXIT_NOT_FOUND, f'{missing} not found within {args.wait:g} s'),
-                        args.json)
-        self.answer = node.start()
-        if not self.answer[0]:
-            return emit(Outcome(EXIT_FAILED, self.answer[1]), args.json)
+        deadline = time.monotonic() + args.wait
+        while missing := node.wait_for_rig(min(0.2, max(deadline - time.monotonic(), 0.0))):
+            if INTERRUPTS.interrupted():
+                return self._interrupted()
+            if time.monotonic() >= deadline:
+                return emit(Outcome(EXIT_NOT_FOUND,
+                                    f'{missing} not found within {args.wait:g} s'), args.json)
+        answer = node.start(interrupted=INTERRUPTS.interrupted)
+        if answer is None:   # during the checks before motion
+            return self._interrupted()
+        self.answer = answer
+        if not answer[0]:
+            return emit(Outcome(EXIT_FAILED, answer[1]), args.json)
         deadline = time.monotonic() + args.timeout if args.timeout > 0 else math.inf
         while node.running:
+            if INTERRUPTS.interrupted():
+                return self._interrupted()
             self.bar.update(*node.progress())
             if time.monotonic() > deadline:
                 self.bar.close()

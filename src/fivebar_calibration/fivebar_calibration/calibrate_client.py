@@ -87,9 +87,13 @@ class ClientSession:
             self.cond.notify_all()
 
     # -- waiting ----------------------------------------------------------------------------------
-    def _wait_future(self, future, timeout: float):
+    def _wait_future(self, future, timeout: float, interruptible: bool = False):
+        """The future's result, or None after ``timeout`` s (or on an interrupt, if
+        ``interruptible``: ``Interrupted`` is raised here, in our own code, never into a wait)."""
         end = time.monotonic() + timeout
         while not future.done() and time.monotonic() < end:
+            if interruptible and INTERRUPTS.interrupted():
+                raise Interrupted(INTERRUPTS.signal)
             with self.cond:
                 self.cond.wait(0.05)
         return future.result() if future.done() else None
@@ -136,12 +140,16 @@ class ClientSession:
 
     def _start(self) -> co.Outcome | None:
         """Call ``~/start``; an Outcome when the run was not started, else None."""
-        if not self.start_client.wait_for_service(timeout_sec=self.args.wait):
-            return co.Outcome(co.EXIT_NOT_FOUND, f'calibration node {self.cal} not found '
-                                                 f'within {self.args.wait:g} s')
+        deadline = time.monotonic() + self.args.wait
+        while not self.start_client.wait_for_service(timeout_sec=0.1):
+            if INTERRUPTS.interrupted():
+                raise Interrupted(INTERRUPTS.signal)
+            if time.monotonic() >= deadline:
+                return co.Outcome(co.EXIT_NOT_FOUND, f'calibration node {self.cal} not found '
+                                                     f'within {self.args.wait:g} s')
         from std_srvs.srv import Trigger
         self.start_future = self.start_client.call_async(Trigger.Request())
-        answer = self._wait_future(self.start_future, START_TIMEOUT)
+        answer = self._wait_future(self.start_future, START_TIMEOUT, interruptible=True)
         if answer is None:
             return co.Outcome(co.EXIT_FAILED, f'no answer from {self.cal}/start')
         if not answer.success:
@@ -164,7 +172,8 @@ class ClientSession:
         wanted = [names.P_CAL_SERVICE_TIMEOUT, names.P_CAL_POINT_TIMEOUT]
         if not self.params_client.service_is_ready():
             return
-        res = self.call(self.params_client, CALL_TIMEOUT, GetParameters.Request(names=wanted))
+        res = self._wait_future(self.params_client.call_async(GetParameters.Request(
+            names=wanted)), CALL_TIMEOUT, interruptible=True)
         try:
             self.bound = co.settle_timeout(*(float(parameter_value_to_python(v))
                                              for v in res.values))
@@ -198,6 +207,8 @@ class ClientSession:
                                 float(p.get(names.CAL_KEY_ETA, 'nan')))
             if time.monotonic() > deadline:
                 return self._settle(f'gave up after --timeout {timeout:g} s', co.EXIT_FAILED)
+            if INTERRUPTS.interrupted():
+                raise Interrupted(INTERRUPTS.signal)
             with self.cond:
                 self.cond.wait(0.1)
 
@@ -270,6 +281,7 @@ def run_client(args: argparse.Namespace, ros_args: list[str]) -> int:
     try:
         _init(ros_args)
         node = rclpy.create_node('calibrate_client')
+        INTERRUPTS.quiet()   # threads from here on: polled, never raised (Interrupts)
         spinner = spin(node)
         return ClientSession(node, args).main()
     except Interrupted:   # before the session could start anything

@@ -282,13 +282,17 @@ class CalibrationNode(Node):
             self._publish_progress(run, run.state, self._sent[1])
 
     # -- API for calibrate --once and tests ------------------------------------------------------
-    def start(self, kind: str = 'calibration') -> tuple[bool, str]:
+    def start(self, kind: str = 'calibration',
+              interrupted: Callable[[], bool] | None = None) -> tuple[bool, str] | None:
         """Start a calibration (or a 'repeatability' run) as ``~/start`` would (from a thread
-        other than the executor's); (accepted, message)."""
+        other than the executor's); (accepted, message) once the checks before motion are
+        done, or None if ``interrupted()`` became true first (the run goes on: cancel it)."""
         run, reason = self._begin(kind)
         if run is None:
             return False, reason
-        self._prepared_event.wait()
+        while not self._prepared_event.wait(0.1):
+            if interrupted is not None and interrupted():
+                return None
         return run.answer
 
     def cancel(self) -> tuple[bool, str]:
