@@ -44,5 +44,8 @@ def spawn(ros_domain, tmp_path):
         return proc
 
     yield start
+    # all at once, then each waited for: the rig's nodes shut down side by side
+    for proc in reversed(procs):
+        proc.interrupt()
     for proc in reversed(procs):
         proc.stop()

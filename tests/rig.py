@@ -64,7 +64,10 @@ def calibration_args(out: Path | None, *extra: str) -> list[str]:
             'samples_per_point:=10', '-p', 'verify_points:=4', '-p', 'discovery_timeout:=15.0',
             # a process restarted under load may answer its first service call late
             '-p', 'service_timeout:=15.0',
-            '-p', 'point_timeout:=20.0']
+            '-p', 'point_timeout:=20.0',
+            # two rigs on a loaded 2-core machine can starve a process for over a second (a gap
+            # of 1.08 s was seen): the product's 1 s would call a healthy interferometer lost
+            '-p', 'sample_timeout:=3.0']
     if out is not None:
         args += ['-p', f'output_dir:={out}']
     return [*args, *extra]

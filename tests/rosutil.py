@@ -124,6 +124,11 @@ class NodeProcess:
             os.killpg(self.proc.pid, signal.SIGKILL)
         self.proc.wait(10)
 
+    def interrupt(self) -> None:
+        """SIGINT (Ctrl-C) to its process group, without waiting (``stop`` waits)."""
+        if self.alive():
+            os.killpg(self.proc.pid, signal.SIGINT)
+
     def stop(self, timeout: float = 10.0) -> int:
         if self.alive():
             try:

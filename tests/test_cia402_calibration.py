@@ -13,9 +13,12 @@ from fivebar_interfaces_py import names
 
 pytestmark = pytest.mark.ros
 
+#: heartbeat_timeout 2 s, not 0.5: the simulated drives' heartbeats are threads of the driver's
+#: own process, and a loaded 2-core machine running two rigs delayed one by 0.52 s. Heartbeat
+#: loss itself is tested on the bus (test_cia402_bus.py).
 CIA402 = ('-p', f'{names.P_BACKEND}:={names.BACKEND_CIA402}', '-p',
           f'{names.P_CAN_INTERFACE}:={names.CAN_VIRTUAL}', '-p',
-          f'{names.P_CAN_CHANNEL}:=cia402-e2e')
+          f'{names.P_CAN_CHANNEL}:=cia402-e2e', '-p', f'{names.P_HEARTBEAT_TIMEOUT}:=2.0')
 #: 64 sweep points and 49 held-out ones: the held-out mean over 49 points is steady enough for
 #: the 1.2 x noise-floor figure (over 4 it ranges 0.8-1.7 with either backend); 10 samples per
 #: point keep it fast (the ratio does not depend on the sample count).
