@@ -21,13 +21,16 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fivebar_driver.driver_node import DriverNode
+from fivebar_driver.node_common import spin_once_locked
 from fivebar_interfaces_py import conversions, names, qos
 
 DRIVER = f'/{names.DRIVER_NODE}'
 
 
 class InProcess:
-    """The driver and a client node in one Context, spun by a thread joined at teardown."""
+    """The driver and a client node in one Context, spun by a thread joined at teardown, as
+    ``node_common.run`` spins the driver: its loop (``ticker``) started, each callback under the
+    loop's lock."""
 
     def __init__(self, domain: int, extra: dict | None = None):
         self.context = Context()
@@ -50,10 +53,11 @@ class InProcess:
         self._running = True
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
+        self.driver.ticker.start()
 
     def _spin(self) -> None:
         while self._running:
-            self.executor.spin_once(timeout_sec=0.05)
+            spin_once_locked(self.executor, self.driver.ticker.lock, 0.05)
 
     def close(self) -> None:
         self._running = False

@@ -1,16 +1,20 @@
 """The nodes' shared stop machinery (fivebar_driver.node_common), in the test's own process:
-SIGTERM/SIGINT become a stop request, timer callbacks survive a context shut down under them."""
+SIGTERM/SIGINT become a stop request, timer callbacks survive a context shut down under them,
+the nodes' fixed-rate loop (``Ticker``) keeps its rate beside the executor's callbacks."""
 
 import os
 import signal
 import threading
+import time
 
 import pytest
 import rclpy
 from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-from fivebar_driver.node_common import StopSignals, while_context_ok
+from fivebar_driver.node_common import StopSignals, spin_once_locked, while_context_ok
+from fivebar_driver.node_common import Ticker as Loop
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
@@ -61,3 +65,94 @@ def test_a_context_that_goes_during_the_callback_ends_it_quietly(ros_domain):
     rclpy.init(context=context, domain_id=ros_domain)
     t = Ticker(context, shut_down_midway=True)
     assert t.tick() is None and t.calls == 1
+
+
+@pytest.fixture
+def loop_node(ros_domain):
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    node = rclpy.create_node('ticker_test', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+    context.try_shutdown()
+
+
+def test_the_loop_ticks_at_its_rate_never_beside_a_callback_and_stops_at_once(loop_node):
+    node, executor = loop_node
+    inside = threading.Event()
+    overlaps, ticks = [], []
+    rate = [200.0]
+
+    def tick():
+        if inside.is_set():
+            overlaps.append('tick during a callback')
+        ticks.append(time.monotonic())
+
+    ticker = Loop(node, lambda: 1.0 / rate[0], tick, 'test-loop')
+    guard = node.create_guard_condition(lambda: (inside.set(), time.sleep(0.02), inside.clear()))
+    ticker.start()
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        guard.trigger()               # a 20 ms callback every 0.1 s: the loop waits for it
+        spin_once_locked(executor, ticker.lock, 0.05)
+        time.sleep(0.08)
+    rate[0] = 50.0                    # read at every cycle: a new rate applies at once
+    t_change = time.monotonic()
+    while time.monotonic() < t_change + 1.0:
+        spin_once_locked(executor, ticker.lock, 0.05)
+    ticker.stop()
+    stopped = len(ticks)
+    assert overlaps == []
+    fast = [t for t in ticks if t < t_change]
+    slow = [t for t in ticks if t > t_change + 0.1]
+    # the callbacks hold the loop back 0.2 s in all: up to 40 ticks lost, never a burst
+    assert 100 <= len(fast) <= 202, len(fast)
+    assert 25 <= len(slow) <= 46, len(slow)   # still 200 Hz: ~180
+    time.sleep(0.1)
+    assert len(ticks) == stopped      # no tick after stop() returned
+
+
+def test_an_exception_in_the_loop_is_raised_on_the_executors_thread(loop_node):
+    node, executor = loop_node
+
+    def tick():
+        raise RuntimeError('backend gone')
+
+    ticker = Loop(node, lambda: 0.01, tick, 'test-loop')
+    ticker.start()
+    with pytest.raises(RuntimeError, match='backend gone'):
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end:
+            spin_once_locked(executor, ticker.lock, 0.1)
+    ticker.stop()
+
+
+def test_a_future_completed_by_the_loop_resumes_its_awaiting_callback(loop_node):
+    """No timer wakes the executor at the loop's rate: ``wake`` makes it resume the awaiter."""
+    from rclpy.task import Future
+    node, executor = loop_node
+    waiter: Future = Future()
+    answered = threading.Event()
+    ticker = None
+
+    def tick():
+        if not waiter.done():
+            waiter.set_result(True)
+            ticker.wake()
+
+    async def awaiting():
+        await waiter
+        answered.set()
+
+    executor.create_task(awaiting)
+    spin_once_locked(executor, None, 0.1)          # the task runs up to its await
+    ticker = Loop(node, lambda: 0.01, tick, 'test-loop')
+    ticker.start()
+    t0 = time.monotonic()
+    while not answered.is_set() and time.monotonic() - t0 < 5.0:
+        spin_once_locked(executor, ticker.lock, 10.0)   # would block 10 s without the wake
+    ticker.stop()
+    assert answered.is_set() and time.monotonic() - t0 < 2.0

@@ -5,6 +5,11 @@ Thin: the states, command checks and trajectories live in ``controller``, the mo
 parameter checks in ``params``. A simulated backend also offers its simulation side, which
 publishes the plant's truth on ``sim/ground_truth``; a real one has none, and the node then has
 no such topic. See docs/CONTRACT.md for the interface.
+
+The control loop runs at ``publish_rate`` in a thread of its own (``node_common.Ticker``, not an
+executor timer). ``run`` starts it and holds its lock around each executor callback; a host
+that spins the node itself does the same: ``node.ticker.start()`` and
+``node_common.spin_once_locked(executor, node.ticker.lock)``.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from fivebar_driver.controller import (
     HomingResult,
     Limits,
 )
-from fivebar_driver.node_common import run, while_context_ok
+from fivebar_driver.node_common import Ticker, run, while_context_ok
 from fivebar_interfaces_py import conversions, kinematics, names, qos
 from fivebar_interfaces_py.parameters import (
     StartupError,
@@ -104,13 +109,13 @@ class DriverNode(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._create_endpoints()
-        self.timer: Timer | None = None
         self._rate = self.value(names.P_PUBLISH_RATE)
         self._time_scale = self.value(names.P_TIME_SCALE)
         self._cycles = 0
         self._last_stamp = None
         self._diag_mark = (time.monotonic(), 0)
-        self._start_timer()
+        # the control loop: its own thread at publish_rate, started when the node spins (run)
+        self.ticker = Ticker(self, lambda: 1.0 / self._rate, self._tick, 'fivebar-driver-loop')
         self.diag_timer: Timer | None = self.create_timer(LOOP_DIAGNOSTICS_PERIOD,
                                                           self._publish_loop_diagnostics)
         self.publish_status()
@@ -179,13 +184,13 @@ class DriverNode(Node):
 
         Called with the executor no longer spinning: no tick can command the motors again.
         """
+        self.ticker.stop()
         done = self.controller.halt()
         self.backend.deactivate()
         self.hardware.close()
-        for timer in (self.timer, self.diag_timer):
-            if timer is not None:
-                self.destroy_timer(timer)
-        self.timer = self.diag_timer = None
+        if self.diag_timer is not None:
+            self.destroy_timer(self.diag_timer)
+        self.diag_timer = None
         self.calibration.close()
         self._finish_home(HomingResult(False, f'homing aborted: driver stopping ({reason})'),
                           log=False)
@@ -267,16 +272,10 @@ class DriverNode(Node):
         self.calibration.after_set(parameters)
         self._time_scale = self.value(names.P_TIME_SCALE)
         if names.P_PUBLISH_RATE in changed:
-            self._rate = self.value(names.P_PUBLISH_RATE)
-            self._start_timer()
+            self._rate = self.value(names.P_PUBLISH_RATE)   # the loop's next period
         self.publish_status()
 
     # -- control loop ----------------------------------------------------------------------
-    def _start_timer(self) -> None:
-        if self.timer is not None:
-            self.destroy_timer(self.timer)
-        self.timer = self.create_timer(1.0 / self._rate, self._tick)
-
     @while_context_ok
     def _tick(self) -> None:
         # fixed simulated step: a late tick slows the simulation instead of jumping it
@@ -376,6 +375,8 @@ class DriverNode(Node):
         waiters, self._home_waiters = self._home_waiters, []
         for w in waiters:
             w.set_result(result)
+        if waiters:
+            self.ticker.wake()   # the ~/home callbacks resume on the executor's next spin
 
     def _on_reset_fault(self, request: Trigger.Request,
                         response: Trigger.Response) -> Trigger.Response:

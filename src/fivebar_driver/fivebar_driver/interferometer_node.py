@@ -6,7 +6,8 @@ serves ``~/zero`` and reports on ``/diagnostics`` (keys and values in
 ``fivebar_interfaces_py.names``, "Position sensor wire contract"; docs/CONTRACT.md). The
 simulated sensor (``interferometer_model.SimulatedInterferometer``) measures the plant's true
 end point: only for it does the node subscribe to ``sim/ground_truth`` and offer the beam faults
-(``~/interrupt_beam``, ``beam_interrupted``).
+(``~/interrupt_beam``, ``beam_interrupted``). Sampling runs at ``rate`` in a thread of its own
+(``node_common.Ticker``), as the driver's control loop does.
 
 Time: a sample carries the stamp of the position it measured (for the simulation, the ground
 truth's: the simulation instant the driver describes), not the time it is published, so a sample
@@ -33,7 +34,7 @@ from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
 from fivebar_driver import hardware, params
-from fivebar_driver.node_common import run, while_context_ok
+from fivebar_driver.node_common import Ticker, run, while_context_ok
 from fivebar_interfaces_py import conversions, names, qos
 from fivebar_interfaces_py.parameters import (
     StartupError,
@@ -88,8 +89,9 @@ class InterferometerNode(Node):
         # the zero answer waits for the next position: it must not hold the default group
         self.create_service(Trigger, names.ZERO, self._on_zero,
                             callback_group=ReentrantCallbackGroup())
-        self.timer: Timer | None = None
-        self._start_timer()
+        # sampling: its own thread at rate, started when the node spins (run)
+        self._period = 1.0 / self._value(names.P_RATE)
+        self.ticker = Ticker(self, lambda: self._period, self._sample, 'interferometer-loop')
         self.diag_timer: Timer | None = self.create_timer(
             self._value(names.P_DIAGNOSTICS_PERIOD), self._publish_diagnostics_now)
         self._publish_diagnostics(force=True)
@@ -100,17 +102,12 @@ class InterferometerNode(Node):
     def _value(self, name: str) -> Any:
         return parameter_value(self, name)
 
-    def _start_timer(self) -> None:
-        if self.timer is not None:
-            self.destroy_timer(self.timer)
-        self.timer = self.create_timer(1.0 / self._value(names.P_RATE), self._sample)
-
     def close(self, reason: str = 'shutdown') -> None:
         """Stop sampling (the node is destroyed next, the context after it)."""
-        for timer in (self.timer, self.diag_timer):
-            if timer is not None:
-                self.destroy_timer(timer)
-        self.timer = self.diag_timer = None
+        self.ticker.stop()
+        if self.diag_timer is not None:
+            self.destroy_timer(self.diag_timer)
+        self.diag_timer = None
         self.get_logger().info(f'{reason}: stopped after {self.samples} samples')
 
     # -- parameters ------------------------------------------------------------------------
@@ -122,7 +119,7 @@ class InterferometerNode(Node):
     def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:
         self.sensor.configure(self._value)
         if names.P_RATE in {p.name for p in parameters}:
-            self._start_timer()
+            self._period = 1.0 / self._value(names.P_RATE)   # the loop's next period
         self._publish_diagnostics()
 
     # -- data ------------------------------------------------------------------------------
@@ -144,6 +141,7 @@ class InterferometerNode(Node):
         for asked, waiter in self._zero_waiters:
             if latest is not None and latest >= asked and not waiter.done():
                 waiter.set_result(True)
+                self.ticker.wake()   # ~/zero resumes on the executor's next spin
 
     @while_context_ok
     def _sample(self) -> None:

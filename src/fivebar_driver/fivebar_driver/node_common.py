@@ -16,12 +16,19 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
 import rclpy
 from rclpy.exceptions import InvalidHandle
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (
+    ConditionReachedException,
+    ExternalShutdownException,
+    ShutdownException,
+    SingleThreadedExecutor,
+    TimeoutException,
+)
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.logging import get_logger
 from rclpy.node import Node
@@ -96,6 +103,89 @@ class StopSignals:
         os.close(self._read)
 
 
+class Ticker:
+    """A node's fixed-rate loop in a thread of its own, instead of an executor timer.
+
+    An rclpy timer costs the executor a wait-set rebuild and a task per call: ~0.6 ms of CPU
+    a call on this project's 2-core machine, ~15 % of a core at 250 Hz before the loop does
+    anything; this thread costs ~0.09 ms a call. ``callback`` runs under ``lock``, which ``run``
+    also holds for every executor callback of the node, so a tick and a callback never overlap,
+    as when both ran on the executor's thread. ``period()`` (s) is read at every cycle (a rate
+    parameter applies at once). Ticks keep their schedule; a loop late by more than a period
+    starts the schedule again from now instead of catching up in a burst.
+
+    An exception in ``callback`` ends the loop and is raised on the executor's thread (a guard
+    condition), where a timer's would have been: the node stops as it did. A tick that
+    completes a future a service callback awaits calls ``wake``: the executor resumes awaiting
+    callbacks only when it wakes, and no timer wakes it at the loop's rate any more.
+    """
+
+    def __init__(self, node: Node, period: Callable[[], float], callback: Callable[[], None],
+                 name: str) -> None:
+        self.lock = threading.RLock()
+        self._period, self._callback = period, callback
+        self._stop = threading.Event()
+        self._error: BaseException | None = None
+        self._guard = node.create_guard_condition(self._raise)
+        self._poke = node.create_guard_condition(lambda: None)
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+
+    def wake(self) -> None:
+        """Make the executor spin once (it resumes the callbacks awaiting a future)."""
+        self._poke.trigger()
+
+    def start(self) -> None:
+        if not self._thread.is_alive() and not self._stop.is_set():
+            self._thread.start()
+
+    def stop(self) -> None:
+        """End the loop and wait for a tick in progress (from any thread but the loop's)."""
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join()
+
+    def _loop(self) -> None:
+        due = time.monotonic()
+        while True:
+            period = self._period()
+            due += period
+            now = time.monotonic()
+            if due < now - period:
+                due = now
+            if self._stop.wait(max(due - now, 0.0)):
+                return
+            with self.lock:
+                if self._stop.is_set():
+                    return
+                try:
+                    self._callback()
+                except BaseException as exc:  # raised again on the executor's thread
+                    self._error = exc
+                    self._guard.trigger()
+                    return
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+
+def spin_once_locked(executor: SingleThreadedExecutor, lock: threading.RLock | None,
+                     timeout_sec: float | None = None) -> None:
+    """``executor.spin_once`` with the callback (not the wait) under ``lock`` (``Ticker``)."""
+    if lock is None:
+        executor.spin_once(timeout_sec)
+        return
+    try:
+        handler = executor.wait_for_ready_callbacks(timeout_sec)[0]
+    except (ShutdownException, TimeoutException, ConditionReachedException):
+        return
+    with lock:
+        handler()
+    if handler.exception() is not None:
+        raise handler.exception()
+    handler.result()
+
+
 def while_context_ok(callback: F) -> F:
     """Guard a node's timer callback against a context shut down under it.
 
@@ -137,13 +227,15 @@ def run(args: Sequence[str] | None, prog: str, summary: str, specs: Sequence[Par
     """main() as ros2/demos' talker: -h without ROS, then init, spin, clean shutdown.
 
     The node may define ``close(reason)``: called after the spin ends and before the node is
-    destroyed (stop the robot, the timers).
+    destroyed (stop the robot, the timers); and ``ticker`` (a ``Ticker``): its loop runs while
+    the node spins, and stops before ``close``.
     """
     argv, code = _arguments(args, prog, summary, specs)
     if argv is None:
         return code
     stop = StopSignals()
     node = executor = None
+    ticker: Ticker | None = None
     try:
         rclpy.init(args=[prog, *argv], signal_handler_options=SignalHandlerOptions.NO)
         executor = SingleThreadedExecutor()
@@ -152,8 +244,12 @@ def run(args: Sequence[str] | None, prog: str, summary: str, specs: Sequence[Par
         # a guard condition with a callback: its trigger makes spin_once return (a bare
         # executor.wake() would not); rclpy.spin's own loop otherwise, nothing added per cycle
         stop.attach(node.create_guard_condition(lambda: None).trigger)
+        ticker = getattr(node, 'ticker', None)
+        lock = ticker.lock if ticker is not None else None
+        if ticker is not None:
+            ticker.start()
         while node.context.ok() and not stop.requested.is_set():
-            executor.spin_once()
+            spin_once_locked(executor, lock)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except StartupError as exc:
@@ -162,6 +258,8 @@ def run(args: Sequence[str] | None, prog: str, summary: str, specs: Sequence[Par
     finally:
         stop.attach(None)
         if node is not None:
+            if ticker is not None:
+                ticker.stop()
             if hasattr(node, 'close'):
                 node.close(stop.received or 'shutdown')
             node.destroy_node()
