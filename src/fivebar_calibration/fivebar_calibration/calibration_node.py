@@ -342,4 +342,7 @@ class CalibrationNode(Node):
             self.rig.wake()
             if self._thread is not None:
                 self._thread.join(10.0)
+        shutdown = getattr(self.rig, 'shutdown', None)   # the tests' fake rigs have none
+        if shutdown is not None:
+            shutdown()
         super().destroy_node()

@@ -2,9 +2,11 @@
 
 What it reads is what a real rig gives (docs/CONTRACT.md): ``joint_states``,
 ``measured_position``, the interferometer's ``/diagnostics``, the driver's ``~/status``, services
-and parameters; never ``sim/``. Callbacks run on the node's executor and keep the newest data
-under one condition variable; the procedure's thread waits on it (never the executor's thread,
-so a service answer always has a thread to complete it).
+and parameters; never ``sim/``. Callbacks run on the node's executor (``joint_states`` and
+``measured_position`` on the feed's, ``fivebar_interfaces_py.feed``: the node
+``<calibration node>_feed``) and keep the newest data under one condition variable; the
+procedure's thread waits on it (never the executor's thread, so a service answer always has a
+thread to complete it).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from fivebar_calibration import rig_rules as rules
 from fivebar_calibration import sampling
 from fivebar_calibration.rig_port import CancelledError, RunError, Waits
 from fivebar_interfaces_py import conversions, names, qos
+from fivebar_interfaces_py.feed import Feed
 from fivebar_interfaces_py.naming import parent, private, resolve
 
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
@@ -104,12 +107,14 @@ class RosLink:
         self.target_pose_topic = resolve(dns, names.TARGET_POSE)
         self.corrected_pose_topic = resolve(dns, names.CORRECTED_POSE)
         g = ReentrantCallbackGroup()
-        # without QoS-event waitables (qos.subscription): the executor wakes ~2000 times a
-        # second for joint_states and samples and rebuilds its wait set from all of them
-        qos.subscription(node, JointState, resolve(dns, names.JOINT_STATES), self._on_joints,
-                         qos.LATEST_STATE, callback_group=g)
-        qos.subscription(node, PointStamped, resolve(ins, names.MEASURED_POSITION),
-                         self._on_sample, qos.SENSOR, callback_group=g)
+        # joint_states and samples (two messages a control cycle) on the feed's EventsExecutor:
+        # a third of the CPU the node's own executor spends a message (fivebar_interfaces_py.feed)
+        self.feed = Feed(node)
+        self.feed.subscribe(JointState, resolve(dns, names.JOINT_STATES), self._on_joints,
+                            qos.LATEST_STATE)
+        self.feed.subscribe(PointStamped, resolve(ins, names.MEASURED_POSITION),
+                            self._on_sample, qos.SENSOR)
+        self.feed.start()
         qos.subscription(node, DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics,
                          DIAGNOSTICS_QOS, callback_group=g)
         qos.subscription(node, DiagnosticStatus, private(driver, names.DRIVER_STATUS),
@@ -281,3 +286,7 @@ class RosLink:
     def wake(self) -> None:
         with self.d.cond:
             self.d.cond.notify_all()
+
+    def shutdown(self) -> None:
+        """Before the node is destroyed: the feed's thread and node go first."""
+        self.feed.close()

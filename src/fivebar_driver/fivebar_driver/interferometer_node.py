@@ -36,6 +36,7 @@ from std_srvs.srv import Trigger
 from fivebar_driver import hardware, params
 from fivebar_driver.node_common import Ticker, run, while_context_ok
 from fivebar_interfaces_py import conversions, names, qos
+from fivebar_interfaces_py.feed import Feed
 from fivebar_interfaces_py.parameters import (
     StartupError,
     declare_parameters,
@@ -82,16 +83,20 @@ class InterferometerNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.pub = qos.publisher(self, PointStamped, names.MEASURED_POSITION, qos.SENSOR)
         self.pub_diag = qos.publisher(self, DiagnosticArray, names.DIAGNOSTICS, qos.STATE)
+        # sampling: its own thread at rate, started when the node spins (run)
+        self._period = 1.0 / self._value(names.P_RATE)
+        self.ticker = Ticker(self, lambda: self._period, self._sample, 'interferometer-loop')
+        self.feed: Feed | None = None
         if self.simulation is not None:
-            qos.subscription(self, PointStamped, names.SIM_GROUND_TRUTH, self._on_truth,
-                             qos.SENSOR)
+            # the ground truth (one message a control cycle of the driver) on the feed's
+            # EventsExecutor, under the loop's lock as the node's callbacks
+            self.feed = Feed(self)
+            self.feed.subscribe(PointStamped, names.SIM_GROUND_TRUTH, self._on_truth_locked,
+                                qos.SENSOR)
             self.create_service(Trigger, names.INTERRUPT_BEAM, self._on_interrupt)
         # the zero answer waits for the next position: it must not hold the default group
         self.create_service(Trigger, names.ZERO, self._on_zero,
                             callback_group=ReentrantCallbackGroup())
-        # sampling: its own thread at rate, started when the node spins (run)
-        self._period = 1.0 / self._value(names.P_RATE)
-        self.ticker = Ticker(self, lambda: self._period, self._sample, 'interferometer-loop')
         self.diag_timer: Timer | None = self.create_timer(
             self._value(names.P_DIAGNOSTICS_PERIOD), self._publish_diagnostics_now)
         self._publish_diagnostics(force=True)
@@ -105,6 +110,8 @@ class InterferometerNode(Node):
     def close(self, reason: str = 'shutdown') -> None:
         """Stop sampling (the node is destroyed next, the context after it)."""
         self.ticker.stop()
+        if self.feed is not None:
+            self.feed.close()
         if self.diag_timer is not None:
             self.destroy_timer(self.diag_timer)
         self.diag_timer = None
@@ -123,6 +130,10 @@ class InterferometerNode(Node):
         self._publish_diagnostics()
 
     # -- data ------------------------------------------------------------------------------
+    def _on_truth_locked(self, msg: PointStamped) -> None:
+        with self.ticker.lock:
+            self._on_truth(msg)
+
     def _on_truth(self, msg: PointStamped) -> None:
         """Simulation only: the plant's true end point, what the simulated beams measure."""
         try:

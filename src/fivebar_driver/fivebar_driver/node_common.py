@@ -227,8 +227,9 @@ def run(args: Sequence[str] | None, prog: str, summary: str, specs: Sequence[Par
     """main() as ros2/demos' talker: -h without ROS, then init, spin, clean shutdown.
 
     The node may define ``close(reason)``: called after the spin ends and before the node is
-    destroyed (stop the robot, the timers); and ``ticker`` (a ``Ticker``): its loop runs while
-    the node spins, and stops before ``close``.
+    destroyed (stop the robot, the timers); ``ticker`` (a ``Ticker``): its loop runs while
+    the node spins, and stops before ``close``; and ``feed`` (``fivebar_interfaces_py.feed``):
+    started with the loop (``close`` closes it).
     """
     argv, code = _arguments(args, prog, summary, specs)
     if argv is None:
@@ -248,6 +249,9 @@ def run(args: Sequence[str] | None, prog: str, summary: str, specs: Sequence[Par
         lock = ticker.lock if ticker is not None else None
         if ticker is not None:
             ticker.start()
+        feed = getattr(node, 'feed', None)
+        if feed is not None:
+            feed.start()
         while node.context.ok() and not stop.requested.is_set():
             spin_once_locked(executor, lock)
     except (KeyboardInterrupt, ExternalShutdownException):
