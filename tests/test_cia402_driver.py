@@ -29,8 +29,8 @@ DRIVER = f'/{names.DRIVER_NODE}'
 
 class InProcess:
     """The driver and a client node in one Context, spun by a thread joined at teardown, as
-    ``node_common.run`` spins the driver: its loop (``ticker``) started, each callback under the
-    loop's lock."""
+    ``node_common.run`` spins the driver: its loop (``ticker``) and its ``feed`` started, each
+    callback under the loop's lock."""
 
     def __init__(self, domain: int, extra: dict | None = None):
         self.context = Context()
@@ -54,6 +54,7 @@ class InProcess:
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
         self.driver.ticker.start()
+        self.driver.feed.start()
 
     def _spin(self) -> None:
         while self._running:

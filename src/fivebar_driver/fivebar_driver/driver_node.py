@@ -7,16 +7,17 @@ publishes the plant's truth on ``sim/ground_truth``; a real one has none, and th
 no such topic. See docs/CONTRACT.md for the interface.
 
 The control loop runs at ``publish_rate`` in a thread of its own (``node_common.Ticker``, not an
-executor timer). ``run`` starts it and holds its lock around each executor callback; a host
-that spins the node itself does the same: ``node.ticker.start()`` and
-``node_common.spin_once_locked(executor, node.ticker.lock)``.
+executor timer), and the command topics are taken on a ``feed`` (``fivebar_interfaces_py.feed``)
+under the loop's lock. ``run`` starts both and holds the lock around each executor callback; a
+host that spins the node itself does the same: ``node.ticker.start()``, ``node.feed.start()``
+and ``node_common.spin_once_locked(executor, node.ticker.lock)``.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -45,6 +46,7 @@ from fivebar_driver.controller import (
 )
 from fivebar_driver.node_common import Ticker, run, while_context_ok
 from fivebar_interfaces_py import conversions, kinematics, names, qos
+from fivebar_interfaces_py.feed import Feed
 from fivebar_interfaces_py.parameters import (
     StartupError,
     declare_parameters,
@@ -169,10 +171,13 @@ class DriverNode(Node):
                 pub_truth.publish(truth)
 
             self.simulation.connect(publish_truth)
-        qos.subscription(self, JointState, names.JOINT_COMMAND, self._on_joint_command,
-                         qos.COMMAND)
-        qos.subscription(self, PoseStamped, names.TARGET_POSE, self._on_target_pose,
-                         qos.COMMAND)
+        # the commands on the feed's EventsExecutor (fivebar_interfaces_py.feed), under the
+        # loop's lock as the node's callbacks: a command reaches the loop ~1 ms sooner
+        self.feed = Feed(self)
+        self.feed.subscribe(JointState, names.JOINT_COMMAND, self._locked(self._on_joint_command),
+                            qos.COMMAND)
+        self.feed.subscribe(PoseStamped, names.TARGET_POSE, self._locked(self._on_target_pose),
+                            qos.COMMAND)
         # the home answer waits for the control loop: it must not hold the loop's group
         self.create_service(Trigger, names.HOME, self._on_home,
                             callback_group=ReentrantCallbackGroup())
@@ -185,6 +190,7 @@ class DriverNode(Node):
         Called with the executor no longer spinning: no tick can command the motors again.
         """
         self.ticker.stop()
+        self.feed.close()
         done = self.controller.halt()
         self.backend.deactivate()
         self.hardware.close()
@@ -328,6 +334,12 @@ class DriverNode(Node):
             self.accepted += 1
             self.last_command = f'accepted: {what}{accepted_text}'
         self.publish_status()
+
+    def _locked(self, callback: Callable[[Any], None]) -> Callable[[Any], None]:
+        def locked(msg: Any) -> None:
+            with self.ticker.lock:
+                callback(msg)
+        return locked
 
     def _on_joint_command(self, msg: JointState) -> None:
         try:
