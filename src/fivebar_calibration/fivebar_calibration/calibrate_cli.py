@@ -93,6 +93,11 @@ class Interrupts:
     def interrupted(self) -> bool:
         return self.event.is_set()
 
+    def check(self) -> None:
+        """Raise ``Interrupted`` here, from the command's own code, if a signal was noted."""
+        if self.event.is_set():
+            raise Interrupted(self.signal)
+
     def _on_signal(self, signum, _frame) -> None:
         if self.signal is None:
             self.signal = signal.Signals(signum).name
@@ -303,36 +308,31 @@ class OnceRun:
             INTERRUPTS.quiet()   # threads from here on: polled, never raised (Interrupts)
             self.spinner = spin(self.node)
             return self._calibrate()
-        except Interrupted:   # while rclpy started or the node was made: no run yet
-            return self._interrupted()
+        except Interrupted:   # raised by the handler before the node, by check() after
+            self.bar.close()
+            return emit(self._settle('interrupted', EXIT_INTERRUPTED), self.args.json)
         finally:
             INTERRUPTS.quiet()
             shutdown(self.spinner, self.node)
-
-    def _interrupted(self) -> int:
-        self.bar.close()
-        return emit(self._settle('interrupted', EXIT_INTERRUPTED), self.args.json)
 
     def _calibrate(self) -> int:
         node, args = self.node, self.args
         assert node is not None   # main() made it before calling this
         deadline = time.monotonic() + args.wait
         while missing := node.wait_for_rig(min(0.2, max(deadline - time.monotonic(), 0.0))):
-            if INTERRUPTS.interrupted():
-                return self._interrupted()
+            INTERRUPTS.check()
             if time.monotonic() >= deadline:
                 return emit(Outcome(EXIT_NOT_FOUND,
                                     f'{missing} not found within {args.wait:g} s'), args.json)
         answer = node.start(interrupted=INTERRUPTS.interrupted)
-        if answer is None:   # during the checks before motion
-            return self._interrupted()
+        if answer is None:   # interrupted during the checks before motion
+            raise Interrupted(INTERRUPTS.signal)
         self.answer = answer
         if not answer[0]:
             return emit(Outcome(EXIT_FAILED, answer[1]), args.json)
         deadline = time.monotonic() + args.timeout if args.timeout > 0 else math.inf
         while node.running:
-            if INTERRUPTS.interrupted():
-                return self._interrupted()
+            INTERRUPTS.check()
             self.bar.update(*node.progress())
             if time.monotonic() > deadline:
                 self.bar.close()

@@ -92,8 +92,8 @@ class ClientSession:
         ``interruptible``: ``Interrupted`` is raised here, in our own code, never into a wait)."""
         end = time.monotonic() + timeout
         while not future.done() and time.monotonic() < end:
-            if interruptible and INTERRUPTS.interrupted():
-                raise Interrupted(INTERRUPTS.signal)
+            if interruptible:
+                INTERRUPTS.check()
             with self.cond:
                 self.cond.wait(0.05)
         return future.result() if future.done() else None
@@ -142,8 +142,7 @@ class ClientSession:
         """Call ``~/start``; an Outcome when the run was not started, else None."""
         deadline = time.monotonic() + self.args.wait
         while not self.start_client.wait_for_service(timeout_sec=0.1):
-            if INTERRUPTS.interrupted():
-                raise Interrupted(INTERRUPTS.signal)
+            INTERRUPTS.check()
             if time.monotonic() >= deadline:
                 return co.Outcome(co.EXIT_NOT_FOUND, f'calibration node {self.cal} not found '
                                                      f'within {self.args.wait:g} s')
@@ -207,8 +206,7 @@ class ClientSession:
                                 float(p.get(names.CAL_KEY_ETA, 'nan')))
             if time.monotonic() > deadline:
                 return self._settle(f'gave up after --timeout {timeout:g} s', co.EXIT_FAILED)
-            if INTERRUPTS.interrupted():
-                raise Interrupted(INTERRUPTS.signal)
+            INTERRUPTS.check()
             with self.cond:
                 self.cond.wait(0.1)
 

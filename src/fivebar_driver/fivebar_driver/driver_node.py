@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -110,14 +110,14 @@ class DriverNode(Node):
         self._last_status: tuple | None = None
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        # the control loop: its own thread at publish_rate, started when the node spins (run)
+        self.ticker = Ticker(self, lambda: 1.0 / self._rate, self._tick, 'fivebar-driver-loop')
         self._create_endpoints()
         self._rate = self.value(names.P_PUBLISH_RATE)
         self._time_scale = self.value(names.P_TIME_SCALE)
         self._cycles = 0
         self._last_stamp = None
         self._diag_mark = (time.monotonic(), 0)
-        # the control loop: its own thread at publish_rate, started when the node spins (run)
-        self.ticker = Ticker(self, lambda: 1.0 / self._rate, self._tick, 'fivebar-driver-loop')
         self.diag_timer: Timer | None = self.create_timer(LOOP_DIAGNOSTICS_PERIOD,
                                                           self._publish_loop_diagnostics)
         self.publish_status()
@@ -173,11 +173,9 @@ class DriverNode(Node):
             self.simulation.connect(publish_truth)
         # the commands on the feed's EventsExecutor (fivebar_interfaces_py.feed), under the
         # loop's lock as the node's callbacks: a command reaches the loop ~1 ms sooner
-        self.feed = Feed(self)
-        self.feed.subscribe(JointState, names.JOINT_COMMAND, self._locked(self._on_joint_command),
-                            qos.COMMAND)
-        self.feed.subscribe(PoseStamped, names.TARGET_POSE, self._locked(self._on_target_pose),
-                            qos.COMMAND)
+        self.feed = Feed(self, self.ticker.lock)
+        self.feed.subscribe(JointState, names.JOINT_COMMAND, self._on_joint_command, qos.COMMAND)
+        self.feed.subscribe(PoseStamped, names.TARGET_POSE, self._on_target_pose, qos.COMMAND)
         # the home answer waits for the control loop: it must not hold the loop's group
         self.create_service(Trigger, names.HOME, self._on_home,
                             callback_group=ReentrantCallbackGroup())
@@ -334,12 +332,6 @@ class DriverNode(Node):
             self.accepted += 1
             self.last_command = f'accepted: {what}{accepted_text}'
         self.publish_status()
-
-    def _locked(self, callback: Callable[[Any], None]) -> Callable[[Any], None]:
-        def locked(msg: Any) -> None:
-            with self.ticker.lock:
-                callback(msg)
-        return locked
 
     def _on_joint_command(self, msg: JointState) -> None:
         try:

@@ -90,9 +90,8 @@ class InterferometerNode(Node):
         if self.simulation is not None:
             # the ground truth (one message a control cycle of the driver) on the feed's
             # EventsExecutor, under the loop's lock as the node's callbacks
-            self.feed = Feed(self)
-            self.feed.subscribe(PointStamped, names.SIM_GROUND_TRUTH, self._on_truth_locked,
-                                qos.SENSOR)
+            self.feed = Feed(self, self.ticker.lock)
+            self.feed.subscribe(PointStamped, names.SIM_GROUND_TRUTH, self._on_truth, qos.SENSOR)
             self.create_service(Trigger, names.INTERRUPT_BEAM, self._on_interrupt)
         # the zero answer waits for the next position: it must not hold the default group
         self.create_service(Trigger, names.ZERO, self._on_zero,
@@ -130,10 +129,6 @@ class InterferometerNode(Node):
         self._publish_diagnostics()
 
     # -- data ------------------------------------------------------------------------------
-    def _on_truth_locked(self, msg: PointStamped) -> None:
-        with self.ticker.lock:
-            self._on_truth(msg)
-
     def _on_truth(self, msg: PointStamped) -> None:
         """Simulation only: the plant's true end point, what the simulated beams measure."""
         try:

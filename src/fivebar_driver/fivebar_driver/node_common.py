@@ -126,13 +126,14 @@ class Ticker:
         self._period, self._callback = period, callback
         self._stop = threading.Event()
         self._error: BaseException | None = None
+        # its trigger makes the executor spin once: it raises a tick's exception, if there is
+        # one, and resumes the callbacks awaiting a future (wake)
         self._guard = node.create_guard_condition(self._raise)
-        self._poke = node.create_guard_condition(lambda: None)
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
 
     def wake(self) -> None:
         """Make the executor spin once (it resumes the callbacks awaiting a future)."""
-        self._poke.trigger()
+        self._guard.trigger()
 
     def start(self) -> None:
         if not self._thread.is_alive() and not self._stop.is_set():

@@ -9,8 +9,8 @@ node of their own (``<parent>_feed``, the parent's namespace, no parameter servi
 ``spin_once`` in a thread of its own. Its ``spin()`` does not release the GIL while it waits,
 so it is never called; services, clients, timers and guard conditions stay on the parent.
 
-The callbacks run on the feed's thread: they must be safe beside the parent's executor (take
-the lock the parent's data lives under).
+The callbacks run on the feed's thread: they must be safe beside the parent's executor. With
+``lock`` (the driver's and interferometer's loop lock, ``node_common.Ticker``) each runs under it.
 """
 
 from __future__ import annotations
@@ -33,7 +33,9 @@ SPIN_PERIOD = 0.1
 class Feed:
     """``subscribe`` as ``qos.subscription``, then ``start``; ``close`` before the parent goes."""
 
-    def __init__(self, parent: Node, suffix: str = 'feed') -> None:
+    def __init__(self, parent: Node, lock: threading.RLock | None = None,
+                 suffix: str = 'feed') -> None:
+        self._lock = lock
         self.node = rclpy.create_node(f'{parent.get_name()}_{suffix}',
                                       namespace=parent.get_namespace(), context=parent.context,
                                       start_parameter_services=False)
@@ -45,6 +47,13 @@ class Feed:
 
     def subscribe(self, msg_type: type, topic: str, callback: Callable[[Any], None],
                   profile: QoSProfile) -> Any:
+        lock = self._lock
+        if lock is not None:
+            inner = callback
+
+            def callback(msg: Any) -> None:
+                with lock:
+                    inner(msg)
         return qos.subscription(self.node, msg_type, topic, callback, profile)
 
     def start(self) -> None:
