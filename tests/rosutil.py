@@ -5,7 +5,10 @@
 * ``NodeProcess``: an installed executable (``<prefix>/lib/<pkg>/<exe>``, as ``ros2 run`` finds
   it) started in its own process with a log file, stopped with SIGINT then SIGKILL.
 * ``RosHarness``: the test's own rclpy Context and node, an executor spinning in a thread that is
-  joined at teardown, and waits on conditions with timeouts that fail the test (no sleeps).
+  joined at teardown, and waits on conditions with timeouts that fail the test (no sleeps). Its
+  subscriptions are on a ``fivebar_interfaces_py.feed.Feed``, as the nodes' high-rate ones are
+  (a 250 Hz message costs ~0.2 ms of CPU there against 0.6-1.0 ms on a node's executor): the
+  suite's two workers keep both cores busy, and most rig tests subscribe to joint_states.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomic
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+
+from fivebar_interfaces_py.feed import Feed
 
 LOCK_DIR = Path('/tmp/fivebar-ros-domains')
 
@@ -153,6 +158,9 @@ class RosHarness:
         self.cond = threading.Condition()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
+        self.feed = Feed(self.node)
+        self.feed.start()
+        self._clients: dict[tuple[type, str], Any] = {}
 
     def _spin(self) -> None:
         while self.context.ok():
@@ -165,6 +173,7 @@ class RosHarness:
                 self.cond.notify_all()
 
     def close(self) -> None:
+        self.feed.close()
         self.context.try_shutdown()
         self._thread.join(10)
         self.executor.shutdown()
@@ -174,9 +183,15 @@ class RosHarness:
         return wait_until(predicate, timeout, what, self.cond)
 
     def subscribe(self, msg_type, topic: str, qos) -> list:
-        """Subscribe and collect every message into the returned list."""
+        """Subscribe (on the feed) and collect every message into the returned list; each one
+        wakes the waits."""
         got: list = []
-        self.node.create_subscription(msg_type, topic, got.append, qos)
+
+        def take(msg) -> None:
+            got.append(msg)
+            with self.cond:
+                self.cond.notify_all()
+        self.feed.subscribe(msg_type, topic, take, qos)
         return got
 
     def publisher(self, msg_type, topic: str, qos):
@@ -187,24 +202,31 @@ class RosHarness:
         """Call a service; ``resend`` (s, idempotent requests only): send it again while no
         answer came (a server restarted a moment ago still counts as available through the
         dead one until its DDS lease ends, and a request sent then reaches nobody)."""
-        client = self.node.create_client(srv_type, name)
+        client = self._client(srv_type, name)
         request = request if request is not None else srv_type.Request()
-        try:
-            self.wait(client.service_is_ready, timeout, f'service {name}')
-            futures = [client.call_async(request)]
-            deadline = time.monotonic() + timeout
-            while True:
-                step = min(resend, deadline - time.monotonic()) if resend else timeout
-                try:
-                    done = self.wait(lambda: next((f for f in futures if f.done()), None),
-                                     max(step, 0.0), f'answer from {name}')
-                    return done.result()
-                except AssertionError:
-                    if not resend or time.monotonic() >= deadline:
-                        raise
-                    futures.append(client.call_async(request))
-        finally:
-            self.node.destroy_client(client)
+        self.wait(client.service_is_ready, timeout, f'service {name}')
+        futures = [client.call_async(request)]
+        deadline = time.monotonic() + timeout
+        while True:
+            step = min(resend, deadline - time.monotonic()) if resend else timeout
+            try:
+                done = self.wait(lambda: next((f for f in futures if f.done()), None),
+                                 max(step, 0.0), f'answer from {name}')
+                return done.result()
+            except AssertionError:
+                if not resend or time.monotonic() >= deadline:
+                    raise
+                futures.append(client.call_async(request))
+
+    def _client(self, srv_type, name: str):
+        """One client per service for the harness's life: a new client is two new DDS
+        endpoints that every process of the domain discovers, and each fresh one is another
+        chance of the server answering before it has matched the client's reader (Fast DDS
+        then drops the answer: 'failed to send response (timeout)')."""
+        key = (srv_type, name)
+        if key not in self._clients:
+            self._clients[key] = self.node.create_client(srv_type, name)
+        return self._clients[key]
 
     def set_parameters(self, node: str, params: dict[str, Any], atomic: bool = False,
                        timeout: float = 20.0):
