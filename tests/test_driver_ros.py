@@ -478,6 +478,13 @@ def test_zero_uses_a_ground_truth_stamped_after_the_request(spawn, ros):
     spawn('fivebar_driver', 'interferometer', *interferometer_args())
     rig = Rig(ros)
     rig.wait_diag(lambda d: d['message'].startswith('not zeroed'), 'ground truth arrives')
+    # the frozen driver must be the only source of ground truth in this test's domain (a loaded
+    # suite once saw this ~/zero succeed; a stray publisher would explain it)
+    def sources():
+        return [i.node_name for i in
+                ros.node.get_publishers_info_by_topic('/' + names.SIM_GROUND_TRUTH)]
+    ros.wait(lambda: sources() == [names.DRIVER_NODE], 10,
+             f'the driver as the only publisher of {names.SIM_GROUND_TRUTH}')
     os.killpg(drv.proc.pid, signal.SIGSTOP)
     try:
         res = ros.call(Trigger, f'{rig.interferometer}/zero')

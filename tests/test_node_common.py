@@ -93,8 +93,9 @@ def test_the_loop_ticks_at_its_rate_never_beside_a_callback_and_stops_at_once(lo
 
     ticker = Loop(node, lambda: 1.0 / rate[0], tick, 'test-loop')
     guard = node.create_guard_condition(lambda: (inside.set(), time.sleep(0.02), inside.clear()))
+    t_start = time.monotonic()
     ticker.start()
-    end = time.monotonic() + 1.0
+    end = t_start + 1.0
     while time.monotonic() < end:
         guard.trigger()               # a 20 ms callback every 0.1 s: the loop waits for it
         spin_once_locked(executor, ticker.lock, 0.05)
@@ -106,11 +107,13 @@ def test_the_loop_ticks_at_its_rate_never_beside_a_callback_and_stops_at_once(lo
     ticker.stop()
     stopped = len(ticks)
     assert overlaps == []
-    fast = [t for t in ticks if t < t_change]
-    slow = [t for t in ticks if t > t_change + 0.1]
+    # counted over fixed windows: the loops above may overrun theirs on a loaded machine (47
+    # ticks were once counted from t_change + 0.1 s to a stop() that came late)
+    fast = [t for t in ticks if t <= t_start + 1.0]
+    slow = [t for t in ticks if t_change + 0.1 < t <= t_change + 1.0]
     # the callbacks hold the loop back 0.2 s in all: up to 40 ticks lost, never a burst
-    assert 100 <= len(fast) <= 202, len(fast)
-    assert 25 <= len(slow) <= 46, len(slow)   # still 200 Hz: ~180
+    assert 100 <= len(fast) <= 201, len(fast)
+    assert 25 <= len(slow) <= 46, len(slow)   # 50 Hz over 0.9 s: 45 (still 200 Hz: ~180)
     time.sleep(0.1)
     assert len(ticks) == stopped      # no tick after stop() returned
 
