@@ -2,6 +2,10 @@
 
 Pure matplotlib on the Agg backend (no display, no rclpy). Inputs are plain arrays in SI; the
 axes show mm and µm for people. Each function writes one PNG and returns its path.
+
+The layouts are fixed (``subplots_adjust``, colorbars on an ``axes_grid1`` divider that keeps
+them as tall as their map): matplotlib's constrained layout measured every tick label and drew
+each figure twice, half of the ~2.2 s the plots of a run took.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
+from mpl_toolkits.axes_grid1 import make_axes_locatable  # noqa: E402
 
 MM = 1e3
 UM = 1e6
@@ -54,12 +59,13 @@ def error_maps(path: Path | str, points: np.ndarray, before: np.ndarray, after: 
     """Before/after maps of |error| over the sweep points (N, 2) m; errors (N,) m."""
     points = np.atleast_2d(points)
     b, a = np.asarray(before) * MM, np.asarray(after) * MM
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
+    fig.subplots_adjust(left=0.06, right=0.94, bottom=0.11, top=0.88, wspace=0.38)
     for ax, values, label in ((axes[0], b, 'before'), (axes[1], a, 'after')):
         vmax = float(np.nanmax(values)) if values.size and np.any(np.isfinite(values)) else 1.0
         art = _map(ax, points, values, f'{label}: mean {np.nanmean(values):.4f} mm, '
                    f'max {np.nanmax(values):.4f} mm', vmax or 1.0)
-        fig.colorbar(art, ax=ax, label='|error| (mm)')
+        _colorbar(fig, ax, art, '|error| (mm)')
     fig.suptitle(title)
     return _save(fig, path)
 
@@ -68,7 +74,8 @@ def convergence(path: Path | str, history: Sequence[float], tolerance: float | N
                 title: str = 'iterative method: |E_G| per iteration') -> Path:
     """|E_G| history (m) of the iterative method, log scale (paper Fig. 5/14)."""
     h = np.asarray(history, dtype=float) * MM
-    fig, ax = plt.subplots(figsize=(6.5, 4.2), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.12, top=0.92)
     if h.size:
         ax.semilogy(np.arange(h.size), np.maximum(h, 1e-12), marker='.', lw=1)
     if tolerance is not None:
@@ -86,7 +93,8 @@ def residual_vectors(path: Path | str, points: np.ndarray, before: np.ndarray,
                      after: np.ndarray) -> Path:
     """Error vectors (N, 2) m at the sweep points, before and after, each arrow scaled to fit."""
     points = np.atleast_2d(points) * MM
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), constrained_layout=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.11, top=0.93, wspace=0.2)
     for ax, vec, label in ((axes[0], np.atleast_2d(before), 'before'),
                            (axes[1], np.atleast_2d(after), 'after')):
         norm = np.linalg.norm(vec, axis=1)
@@ -115,8 +123,11 @@ def predicted_accuracy(path: Path | str, xs: np.ndarray, ys: np.ndarray,
     # the 1st percentile: the relative radius goes to 0 at the zero point itself
     lo = float(np.percentile(finite, 1)) * UM if finite.size else 1e-3
     hi = float(finite.max()) * UM if finite.size else 1.0
-    fig, axes = plt.subplots(1, len(panels), figsize=(6.4 * len(panels), 5.6), squeeze=False,
-                             constrained_layout=True)
+    width = 6.4 * len(panels)
+    fig, axes = plt.subplots(1, len(panels), figsize=(width, 5.6), squeeze=False)
+    # margins in inches: the y labels left, the last colorbar's labels right, 3-line titles
+    fig.subplots_adjust(left=0.75 / width, right=1.0 - 0.85 / width, bottom=0.09, top=0.83,
+                        wspace=0.3)
     for ax, (label, values) in zip(axes[0], panels, strict=True):
         z = np.ma.masked_invalid(np.asarray(values, dtype=float) * UM)
         art = ax.pcolormesh(xs * MM, ys * MM, z, shading='nearest', cmap='viridis',
@@ -142,8 +153,8 @@ def predicted_accuracy(path: Path | str, xs: np.ndarray, ys: np.ndarray,
         ax.set_ylabel('y (mm)')
         ax.set_aspect('equal')
         ax.legend(loc='lower right', fontsize=8)
-        fig.colorbar(art, ax=ax, label='95 % radius (µm)')
-    fig.suptitle(title)
+        _colorbar(fig, ax, art, '95 % radius (µm)')
+    fig.suptitle(title, wrap=True)   # one panel: narrower than the title
     return _save(fig, path)
 
 
@@ -167,6 +178,12 @@ def accuracy_map(path: Path | str, amap) -> Path:
                               hull_outline(amap.region), amap.region, amap.zero_point,
                               f'predicted 95 % position uncertainty after calibration '
                               f'({", ".join(amap.names)})')
+
+
+def _colorbar(fig, ax, art, label: str) -> None:
+    """A colorbar right of ``ax``, as tall as the map (its aspect is equal)."""
+    cax = make_axes_locatable(ax).append_axes('right', size='4%', pad=0.08)
+    fig.colorbar(art, cax=cax, label=label)
 
 
 def _save(fig, path: Path | str) -> Path:
