@@ -81,6 +81,10 @@ class _Data:
         self.diag_msg: DiagnosticStatus | None = None   # the status itself (the run's record)
         self.status: tuple[int, str, dict] | None = None
         self.status_seq = 0
+        self.status_time = -math.inf   # when the newest status arrived (wall)
+        # when joint_states came back after a gap longer than RosLink._silence (wall): the
+        # driver was restarted (or frozen), and a status that arrived before is its predecessor's
+        self.js_resumed = -math.inf
         self.status_geometry: dict[str, list[float]] | None = None
 
 
@@ -146,9 +150,12 @@ class RosLink:
                 d.bad['joint_states'] += 1
             return
         with d.cond:
+            now = time.monotonic()
+            if now - d.js_time > self._silence() and math.isfinite(d.js_time):
+                d.js_resumed = now
             d.js_q, d.js_v = q, v
             d.js_seq += 1
-            d.js_time = time.monotonic()
+            d.js_time = now
             d.js_stamp = conversions.stamp_to_sec(msg.header.stamp)
             if d.joint_waiters:
                 d.cond.notify_all()
@@ -189,9 +196,14 @@ class RosLink:
         values = conversions.diagnostic_values(msg)
         with self.d.cond:
             self.d.status = (status_level(msg), msg.message, values)
+            self.d.status_time = time.monotonic()
             self.d.status_geometry = rules.status_geometry(values)
             self.d.status_seq += 1
             self.d.cond.notify_all()
+
+    def _silence(self) -> float:
+        """Wall time (s) without joint_states after which the driver counts as gone."""
+        return max(1.0, self.waits.sample, 5.0 / self._rate if self._rate > 0 else 0.0)
 
     # -- waiting and calling (the run's thread) ------------------------------------------------
     def wait(self, predicate: Callable[[], Any], timeout: float, what: str | Callable[[], str],

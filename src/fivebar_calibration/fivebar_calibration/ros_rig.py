@@ -99,7 +99,10 @@ class RosRig(RosLink):
 
     def check_free(self) -> None:
         with self.d.cond:
-            status = self.d.status
+            # a status from before joint_states came back after a gap is the last word of a
+            # driver that was killed and started again (its successor's latched status may
+            # still be on its way): it says nothing about the driver now
+            status = self.d.status if self.d.status_time >= self.d.js_resumed else None
         state = status[2].get(names.DRIVER_KEY_STATE) if status is not None else None
         if state in (names.STATE_MOVING, names.STATE_HOMING):
             raise RefusedError(f'the driver {self.driver} is busy ({state}): another client is '
@@ -198,10 +201,6 @@ class RosRig(RosLink):
         if target is not None and rules.rest_offset(d.js_q, target, period) > tol:
             return None
         return d.js_q.copy()
-
-    def _silence(self) -> float:
-        """Wall time (s) without joint_states after which the driver counts as gone."""
-        return max(1.0, self.waits.sample, 5.0 / self._rate if self._rate > 0 else 0.0)
 
     def move(self, joints: np.ndarray | None, pose: np.ndarray | None, expected: np.ndarray,
              tol: float, deadline: float, label: str) -> np.ndarray:
