@@ -5,10 +5,7 @@
 * ``NodeProcess``: an installed executable (``<prefix>/lib/<pkg>/<exe>``, as ``ros2 run`` finds
   it) started in its own process with a log file, stopped with SIGINT then SIGKILL.
 * ``RosHarness``: the test's own rclpy Context and node, an executor spinning in a thread that is
-  joined at teardown, and waits on conditions with timeouts that fail the test (no sleeps). Its
-  subscriptions are on a ``fivebar_interfaces_py.feed.Feed``, as the nodes' high-rate ones are
-  (a 250 Hz message costs ~0.2 ms of CPU there against 0.6-1.0 ms on a node's executor): the
-  suite's two workers keep both cores busy, and most rig tests subscribe to joint_states.
+  joined at teardown, and waits on conditions with timeouts that fail the test (no sleeps).
 """
 
 from __future__ import annotations
@@ -31,8 +28,6 @@ from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomic
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-
-from fivebar_interfaces_py.feed import Feed
 
 LOCK_DIR = Path('/tmp/fivebar-ros-domains')
 
@@ -158,8 +153,6 @@ class RosHarness:
         self.cond = threading.Condition()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
-        self.feed = Feed(self.node)
-        self.feed.start()
         self._clients: dict[tuple[type, str], Any] = {}
 
     def _spin(self) -> None:
@@ -173,7 +166,6 @@ class RosHarness:
                 self.cond.notify_all()
 
     def close(self) -> None:
-        self.feed.close()
         self.context.try_shutdown()
         self._thread.join(10)
         self.executor.shutdown()
@@ -183,15 +175,9 @@ class RosHarness:
         return wait_until(predicate, timeout, what, self.cond)
 
     def subscribe(self, msg_type, topic: str, qos) -> list:
-        """Subscribe (on the feed) and collect every message into the returned list; each one
-        wakes the waits."""
+        """Subscribe and collect every message into the returned list."""
         got: list = []
-
-        def take(msg) -> None:
-            got.append(msg)
-            with self.cond:
-                self.cond.notify_all()
-        self.feed.subscribe(msg_type, topic, take, qos)
+        self.node.create_subscription(msg_type, topic, got.append, qos)
         return got
 
     def publisher(self, msg_type, topic: str, qos):
@@ -221,8 +207,9 @@ class RosHarness:
     def _client(self, srv_type, name: str):
         """One client per service for the harness's life: a new client is two new DDS
         endpoints that every process of the domain discovers, and each fresh one is another
-        chance of the server answering before it has matched the client's reader (Fast DDS
-        then drops the answer: 'failed to send response (timeout)')."""
+        chance of the server answering before it has matched the client's reader (rmw_fastrtps
+        waits 100 ms for that match, then drops the answer: 'failed to send response
+        (timeout)')."""
         key = (srv_type, name)
         if key not in self._clients:
             self._clients[key] = self.node.create_client(srv_type, name)
