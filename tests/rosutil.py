@@ -54,6 +54,19 @@ def allocate_domain() -> Iterator[int]:
     raise RuntimeError('no free ROS_DOMAIN_ID in 1..100')
 
 
+@contextlib.contextmanager
+def ros_context() -> Iterator[Context]:
+    """An rclpy Context of the test's own on a ROS_DOMAIN_ID of its own (in-process nodes),
+    shut down when the block ends."""
+    with allocate_domain() as domain:
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        try:
+            yield ctx
+        finally:
+            rclpy.try_shutdown(context=ctx)
+
+
 def ros_env(domain: int, **extra: str) -> dict[str, str]:
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain)

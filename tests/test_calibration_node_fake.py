@@ -8,11 +8,10 @@ import json
 import threading
 
 import pytest
-import rclpy
 from fake_rig import FakeRig
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
-from rosutil import allocate_domain
+from rosutil import ros_context
 from std_msgs.msg import String
 
 from fivebar_calibration.calibration_node import CalibrationNode
@@ -22,9 +21,7 @@ from fivebar_interfaces_py import names, qos
 
 @pytest.fixture
 def node(tmp_path):
-    with allocate_domain() as domain:
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=domain)
+    with ros_context() as ctx:
         rig = FakeRig()
         overrides = [Parameter('grid_size', value=4), Parameter('samples_per_point', value=10),
                      Parameter('verify_points', value=4), Parameter('plots', value=False),
@@ -50,7 +47,6 @@ def node(tmp_path):
         finally:
             n.destroy_node()
             executor.shutdown()
-            rclpy.try_shutdown(context=ctx)
             spin.join(10.0)
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import rclpy
 from builtin_interfaces.msg import Time
-from rosutil import allocate_domain
+from rosutil import ros_context
 
 from fivebar_calibration.rig_port import RefusedError
 from fivebar_calibration.ros_rig import RosRig
@@ -17,17 +17,12 @@ DRIVER = '/' + names.DRIVER_NODE
 
 @pytest.fixture
 def rig():
-    with allocate_domain() as domain:
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=domain)
+    with ros_context() as ctx:
         node = rclpy.create_node('ros_link_test', context=ctx)
         r = RosRig(node, DRIVER, '/' + names.INTERFEROMETER_NODE)
-        try:
-            yield r
-        finally:
-            r.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown(context=ctx)
+        yield r   # pytest resumes here after the test, failed or not
+        r.shutdown()
+        node.destroy_node()
 
 
 def status(state: str):
