@@ -12,6 +12,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rosutil import ros_context
 
 from fivebar_driver.node_common import StopSignals, spin_once_locked, while_context_ok
 from fivebar_driver.node_common import Ticker as Loop
@@ -68,16 +69,14 @@ def test_a_context_that_goes_during_the_callback_ends_it_quietly(ros_domain):
 
 
 @pytest.fixture
-def loop_node(ros_domain):
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain)
-    node = rclpy.create_node('ticker_test', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    yield node, executor
-    executor.shutdown()
-    node.destroy_node()
-    context.try_shutdown()
+def loop_node():
+    with ros_context() as context:
+        node = rclpy.create_node('ticker_test', context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        yield node, executor
+        executor.shutdown()
+        node.destroy_node()
 
 
 def test_the_loop_ticks_at_its_rate_never_beside_a_callback_and_stops_at_once(loop_node):

@@ -98,12 +98,13 @@ class ClientSession:
                 self.cond.wait(0.05)
         return future.result() if future.done() else None
 
-    def call(self, client, timeout: float, request=None):
-        """A service call's answer, or None when none came within ``timeout`` s."""
+    def call(self, client, timeout: float, request=None, interruptible: bool = False):
+        """A service call's answer, or None when none came within ``timeout`` s (or
+        ``Interrupted``, if ``interruptible``: ``_wait_future``)."""
         if request is None:
             from std_srvs.srv import Trigger
             request = Trigger.Request()
-        return self._wait_future(client.call_async(request), timeout)
+        return self._wait_future(client.call_async(request), timeout, interruptible)
 
     def _run_result(self) -> dict | None:
         """The ``~/result`` of our run (the last one heard, if the run id is unknown)."""
@@ -171,8 +172,8 @@ class ClientSession:
         wanted = [names.P_CAL_SERVICE_TIMEOUT, names.P_CAL_POINT_TIMEOUT]
         if not self.params_client.service_is_ready():
             return
-        res = self._wait_future(self.params_client.call_async(GetParameters.Request(
-            names=wanted)), CALL_TIMEOUT, interruptible=True)
+        res = self.call(self.params_client, CALL_TIMEOUT, GetParameters.Request(names=wanted),
+                        interruptible=True)
         try:
             self.bound = co.settle_timeout(*(float(parameter_value_to_python(v))
                                              for v in res.values))
