@@ -3,12 +3,15 @@ node of its own with no peers, its callbacks fed messages directly."""
 
 from __future__ import annotations
 
+import threading
+import time
+
 import pytest
 import rclpy
 from builtin_interfaces.msg import Time
 from rosutil import ros_context
 
-from fivebar_calibration.rig_port import RefusedError
+from fivebar_calibration.rig_port import RefusedError, Waits
 from fivebar_calibration.ros_rig import RosRig
 from fivebar_interfaces_py import conversions, names
 
@@ -33,6 +36,11 @@ def joints():
     return conversions.joint_state(Time(), [0.785, 2.356])
 
 
+def killed(rig) -> None:
+    """The driver's joint states stop: as if the last one came longer ago than the limit."""
+    rig.d.js_time -= rig._silence() + 0.5
+
+
 def test_the_last_status_of_a_driver_killed_and_started_again_no_longer_makes_it_busy(rig):
     rig._on_joints(joints())
     rig._on_status(status(names.STATE_MOVING))
@@ -40,7 +48,7 @@ def test_the_last_status_of_a_driver_killed_and_started_again_no_longer_makes_it
         rig.check_free()
     # killed mid-move (no joint states for longer than the node's silence limit), then started
     # again: its joint states are back before its latched status has arrived
-    rig.d.js_time -= rig._silence() + 0.5
+    killed(rig)
     rig._on_joints(joints())
     rig.check_free()   # the predecessor's 'moving' says nothing about the new driver
     rig._on_status(status(names.STATE_MOVING))   # the new driver's own word counts
@@ -53,4 +61,35 @@ def test_joint_states_without_a_gap_keep_a_busy_status_busy(rig):
     for _ in range(3):   # the first joint state ever, then a steady stream
         rig._on_joints(joints())
     with pytest.raises(RefusedError, match=r'is busy \(homing\)'):
+        rig.check_free()
+
+
+def test_a_start_waits_for_a_silent_drivers_joint_states_then_disregards_its_old_status(rig):
+    rig.open(Waits(discovery=10.0))
+    rig._on_joints(joints())
+    rig._on_status(status(names.STATE_MOVING))
+    killed(rig)   # and started again, but nothing of the new driver has arrived yet
+
+    def new_driver_heard() -> None:   # its first joint state, once check_free waits for it
+        deadline = time.monotonic() + 5.0
+        with rig.d.cond:   # the waiter does not notify: look at each of its 0.1 s steps
+            while rig.d.joint_waiters == 0 and time.monotonic() < deadline:
+                rig.d.cond.wait(0.01)
+            if rig.d.joint_waiters:
+                rig._on_joints(joints())
+    feeder = threading.Thread(target=new_driver_heard)
+    feeder.start()
+    try:
+        rig.check_free()   # not 'busy (moving)': that was the killed driver's status
+    finally:
+        feeder.join()
+
+
+def test_a_driver_that_stays_silent_is_refused_with_the_reason(rig):
+    rig.open(Waits(discovery=0.3))
+    rig._on_joints(joints())
+    rig._on_status(status(names.STATE_MOVING))
+    killed(rig)
+    with pytest.raises(RefusedError, match=r'^no joint_states from /fivebar_driver within 0\.3 s '
+                                           r'\(is the driver running\?\)$'):
         rig.check_free()

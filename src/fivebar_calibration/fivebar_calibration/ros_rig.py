@@ -98,11 +98,19 @@ class RosRig(RosLink):
                               rules.noise_sigma(diag[1] if diag else None))
 
     def check_free(self) -> None:
-        with self.d.cond:
-            # a status from before joint_states came back after a gap is the last word of a
-            # driver that was killed and started again (its successor's latched status may
-            # still be on its way): it says nothing about the driver now
-            status = self.d.status if self.d.status_time >= self.d.js_resumed else None
+        d = self.d
+        # the driver is judged from its present life. Silent (killed; restarted, but not yet
+        # heard): its joint states first, up to the discovery timeout. Then a status from
+        # before they came back after a gap is the last word of its predecessor (the new
+        # driver's latched status may still be on its way): it says nothing about it now.
+        try:
+            self.wait(lambda: time.monotonic() - d.js_time <= self._silence(),
+                      self.waits.discovery, f'joint_states from {self.driver}')
+        except RunError:
+            raise RefusedError(f'no joint_states from {self.driver} within '
+                               f'{self.waits.discovery:g} s (is the driver running?)') from None
+        with d.cond:
+            status = d.status if d.status_time >= d.js_resumed else None
         state = status[2].get(names.DRIVER_KEY_STATE) if status is not None else None
         if state in (names.STATE_MOVING, names.STATE_HOMING):
             raise RefusedError(f'the driver {self.driver} is busy ({state}): another client is '
