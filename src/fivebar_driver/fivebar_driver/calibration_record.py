@@ -72,7 +72,7 @@ def believed_end_point(c: Controller) -> np.ndarray | None:
     """The end point the driver believes (corrected_pose), m; None unhomed or unreachable."""
     if c.state == names.STATE_UNHOMED:
         return None
-    fk = kinematics.forward(c.believed(), c.model)
+    fk = kinematics.forward(c.believed(), c.model, classify=False)   # reach only
     return fk.values if bool(np.all(fk.ok)) else None
 
 

@@ -291,14 +291,15 @@ class DriverNode(Node):
         if plan is not None:
             if plan.version != self._plan_fk:
                 # the kinematics of the whole move in one vectorised call
-                self._plan_poses = kinematics.forward(c.plan_believed(), c.model).values
+                self._plan_poses = kinematics.forward(c.plan_believed(), c.model,
+                                                       classify=False).values
                 self._plan_fk = plan.version
             pose = self._plan_poses[plan.index]
         else:
             key = (q.tobytes(), c.model)
             if key != self._pose_key:
                 # at rest: kinematics only when something changed
-                self._pose = kinematics.forward(q, c.model).values
+                self._pose = kinematics.forward(q, c.model, classify=False).values
                 self._pose_key = key
             pose = self._pose
         # messages are reused: building new ones per cycle costs more than filling them

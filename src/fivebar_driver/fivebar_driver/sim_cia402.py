@@ -436,7 +436,7 @@ class _Plant:
             zero = np.array([d.phi_zero for d in self.drives])
             angle = np.array([d.units.angle for d in self.drives])
             q = zero + np.round(np.asarray(offsets) / angle) * angle
-        return kinematics.forward(q, self.truth).values
+        return kinematics.forward(q, self.truth, classify=False).values
 
 
 class Cia402SimulationSide(SimulationSide):

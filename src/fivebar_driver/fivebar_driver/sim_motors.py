@@ -137,7 +137,7 @@ class SimulatedMotorBackend:
         q = self.true_angles() if offsets is None else self._phi_zero + np.asarray(offsets)
         if self._errors is not None:   # encoder angles -> true joints -> true end point
             return self._errors.now() if offsets is None else self._errors.path(q)
-        return kinematics.forward(q, self.profile.truth).values
+        return kinematics.forward(q, self.profile.truth, classify=False).values
 
     @property
     def truth_epoch(self) -> int:

@@ -154,11 +154,14 @@ def elbows(q: np.ndarray, p: FiveBarParams = NOMINAL) -> tuple[np.ndarray, np.nd
     return a1, a2
 
 
-def _sin_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    nu = np.linalg.norm(u, axis=-1)
-    nv = np.linalg.norm(v, axis=-1)
-    den = np.where(nu * nv > 0, nu * nv, 1.0)
-    return np.where(nu * nv > 0, np.abs(_cross(u, v)) / den, 0.0)
+def _sin_between(ux: np.ndarray, uy: np.ndarray, vx: np.ndarray, vy: np.ndarray,
+                 ) -> np.ndarray:
+    """|sin| of the angle between vectors u and v given by components (0 where one is 0)."""
+    cross = np.abs(ux * vy - uy * vx)
+    n2 = (ux * ux + uy * uy) * (vx * vx + vy * vy)
+    if np.all(n2 > 0):
+        return cross / np.sqrt(n2)
+    return np.where(n2 > 0, cross / np.sqrt(np.where(n2 > 0, n2, 1.0)), 0.0)
 
 
 def singularity_measures(
@@ -170,15 +173,25 @@ def singularity_measures(
     leg is stretched out or folded). dk: |sin| of the angle between the two distal links (0 when
     they are aligned and the direct kinematics degenerates).
     """
-    m1, m2 = _motors(p)
-    a1, a2 = elbows(q, p)
+    # in components, not stacked (..., 2) arrays: the driver checks every commanded target
+    # with this, and for one point numpy's per-call cost is all there is
+    q = np.asarray(q, dtype=float)
     c = np.asarray(c, dtype=float)
-    ik = np.minimum(_sin_between(a1 - m1, c - a1), _sin_between(a2 - m2, c - a2))
-    dk = _sin_between(c - a1, c - a2)
+    cx, cy = c[..., 0], c[..., 1]
+    p1x, p1y = p.l11 * np.cos(q[..., 0]), p.l11 * np.sin(q[..., 0])   # motor 1 -> elbow 1
+    p2x, p2y = p.l12 * np.cos(q[..., 1]), p.l12 * np.sin(q[..., 1])   # motor 2 -> elbow 2
+    d1x, d1y = cx - (p.e + p1x), cy - p1y                             # elbow 1 -> end point
+    d2x, d2y = cx - (p2x - p.e), cy - p2y                             # elbow 2 -> end point
+    ik = np.minimum(_sin_between(p1x, p1y, d1x, d1y), _sin_between(p2x, p2y, d2x, d2y))
+    dk = _sin_between(d1x, d1y, d2x, d2y)
     return ik, dk
 
 
 def _classify(reach_ok: np.ndarray, ik: np.ndarray, dk: np.ndarray, margin: float) -> np.ndarray:
+    if np.ndim(reach_ok) == 0:   # one point (every command the driver checks): no arrays
+        status = UNREACHABLE if not reach_ok else NEAR_IK_SINGULARITY if ik < margin else \
+            NEAR_DK_SINGULARITY if dk < margin else OK
+        return np.array(status, dtype=np.int8)
     status = np.full(np.shape(reach_ok), OK, dtype=np.int8)
     status[dk < margin] = NEAR_DK_SINGULARITY
     status[ik < margin] = NEAR_IK_SINGULARITY
