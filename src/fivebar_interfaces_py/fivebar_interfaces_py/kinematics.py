@@ -189,9 +189,9 @@ def singularity_measures(
 
 def _classify(reach_ok: np.ndarray, ik: np.ndarray, dk: np.ndarray, margin: float) -> np.ndarray:
     if np.ndim(reach_ok) == 0:   # one point (every command the driver checks): no arrays
-        status = UNREACHABLE if not reach_ok else NEAR_IK_SINGULARITY if ik < margin else \
+        one = UNREACHABLE if not reach_ok else NEAR_IK_SINGULARITY if ik < margin else \
             NEAR_DK_SINGULARITY if dk < margin else OK
-        return np.array(status, dtype=np.int8)
+        return np.array(one, dtype=np.int8)
     status = np.full(np.shape(reach_ok), OK, dtype=np.int8)
     status[dk < margin] = NEAR_DK_SINGULARITY
     status[ik < margin] = NEAR_IK_SINGULARITY
