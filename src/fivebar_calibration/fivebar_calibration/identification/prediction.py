@@ -35,14 +35,14 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import spatial, stats
+from scipy import spatial, special
 
 from fivebar_interfaces_py import kinematics as kin
 
 from . import param_sets as ps
 
 #: chi-square 95 % quantile with 2 degrees of freedom (C known).
-CHI2_95_2D = float(stats.chi2.ppf(0.95, 2))
+CHI2_95_2D = float(special.chdtri(2, 0.05))   # the chi2 quantile (scipy.stats' chi2.ppf)
 #: Default lattice step of the workspace map, m.
 DEFAULT_STEP = 0.002
 
@@ -103,7 +103,7 @@ def quantile95(dof: int | None = None) -> float:
         return CHI2_95_2D
     if dof < 1:
         raise ValueError(f'dof must be at least 1, got {dof}')
-    return float(2.0 * stats.f.ppf(0.95, 2, dof))
+    return float(2.0 * special.fdtri(2, dof, 0.95))   # the F quantile (f.ppf)
 
 
 def radius95(cov2: np.ndarray, dof: int | None = None) -> np.ndarray:

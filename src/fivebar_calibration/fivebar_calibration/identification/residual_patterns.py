@@ -43,7 +43,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import measurement as meas_eq
@@ -207,7 +207,7 @@ def _select(r: np.ndarray, dof0: int, bases: dict[str, np.ndarray], alpha: float
                 continue
             ss = float(np.sum((u.T @ r) ** 2))
             gain, rest = ss - ss_sel, max(total - ss, 1e-300)
-            p = float(stats.f.sf((gain / df1) / (rest / df2), df1, df2))
+            p = float(special.fdtrc(df1, df2, (gain / df1) / (rest / df2)))   # f.sf
             if best is None or p < best[2] or (p == best[2] and gain > best[1]):
                 best = (name, gain, p, u)
         if best is None or best[2] >= alpha or best[1] / total < min_share:

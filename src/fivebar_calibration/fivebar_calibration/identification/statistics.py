@@ -23,11 +23,13 @@ from typing import Any
 import numpy as np
 
 
-def _stats() -> Any:
-    """scipy.stats, imported at first use (~0.6 s): the report's error figures (``error_stats``)
-    need only numpy, and a calibration node imports them at start."""
-    from scipy import stats
-    return stats
+def _special() -> Any:
+    """scipy.special, imported at first use: the report's error figures (``error_stats``) need
+    only numpy, and a calibration node imports them at start. Its distribution functions rather
+    than scipy.stats' (which calls them): the same quantiles, without the 0.4-0.7 s of CPU
+    that importing scipy.stats costs every process that identifies."""
+    from scipy import special
+    return special
 
 
 def _check(resid: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -60,7 +62,7 @@ def nlparci(x: np.ndarray, resid: np.ndarray, jac: np.ndarray,
     mse = float(r @ r) / dof
     r_inv = _r_inverse(j)
     v = np.sum(r_inv ** 2, axis=1) * mse
-    delta = np.sqrt(v) * _stats().t.ppf(1.0 - alpha / 2.0, dof)
+    delta = np.sqrt(v) * _special().stdtrit(dof, 1.0 - alpha / 2.0)
     x = np.asarray(x, dtype=float)
     return np.column_stack([x - delta, x + delta])
 
@@ -87,7 +89,8 @@ def correlation(cov: np.ndarray) -> np.ndarray:
 def intervals_from_cov(x: np.ndarray, cov: np.ndarray, dof: int,
                        alpha: float = 0.05) -> np.ndarray:
     """t intervals x +- t_{1-alpha/2, dof} sqrt(diag(cov)), (p, 2)."""
-    delta = np.sqrt(np.maximum(np.diag(cov), 0.0)) * _stats().t.ppf(1.0 - alpha / 2.0, max(dof, 1))
+    t = _special().stdtrit(max(dof, 1), 1.0 - alpha / 2.0)
+    delta = np.sqrt(np.maximum(np.diag(cov), 0.0)) * t
     return np.column_stack([x - delta, x + delta])
 
 
@@ -122,13 +125,13 @@ def chi2_test(normalized_resid: np.ndarray | None, n_free: int,
     if dof < 1:
         return Chi2Test(False, message='no degrees of freedom left for the chi-square test')
     chi2 = float(r @ r)
-    p = float(_stats().chi2.sf(chi2, dof))
+    p = float(_special().chdtrc(dof, chi2))
     red = chi2 / dof
     if p < alpha:
         return Chi2Test(True, chi2, dof, red, p, False,
                         f'model inadequate: residuals are {np.sqrt(red):.3g} x the measurement '
                         f'noise (chi2 = {chi2:.4g}, dof = {dof}, p = {p:.2g})')
-    low = float(_stats().chi2.cdf(chi2, dof))
+    low = float(_special().chdtr(dof, chi2))
     if low < alpha:
         msg = (f'residuals are smaller than the stated noise ({np.sqrt(red):.3g} x, '
                f'p = {low:.2g}): the std column overstates the noise')
