@@ -15,6 +15,7 @@ Shared by test_calib_e2e.py, test_faults.py and test_soak.py (and bench/bench_so
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 import subprocess
@@ -118,7 +119,13 @@ class RigView:
         self.driver = f'{ns}/{driver}'
         self.interferometer = f'{ns}/{names.INTERFEROMETER_NODE}'
         self.status = ros.subscribe(DiagnosticStatus, f'{self.driver}/status', qos.LATCHED)
-        self.joints = ros.subscribe(JointState, f'{ns}/{names.JOINT_STATES}', qos.STATE)
+
+    @functools.cached_property
+    def joints(self) -> list:
+        """joint_states as received from the first access on. At the rig's rate they cost the
+        test's executor ~0.6-1 ms each (15-25 % of a core at 250 Hz for as long as the test
+        runs): only the tests that read them subscribe."""
+        return self.ros.subscribe(JointState, f'{self.ns}/{names.JOINT_STATES}', qos.STATE)
 
 
 class Calibration(RigView):

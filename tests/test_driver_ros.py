@@ -47,6 +47,7 @@ class Rig(RigView):
 
     def __init__(self, ros, ns: str = '', driver: str = names.DRIVER_NODE):
         super().__init__(ros, ns, driver)
+        _ = self.joints   # the driver's tests read joint states from the start
         self.poses = ros.subscribe(PoseStamped, f'{ns}/{names.CORRECTED_POSE}', qos.STATE)
         self.truth = ros.subscribe(PointStamped, f'{ns}/{names.SIM_GROUND_TRUTH}', qos.STATE)
         self.measured = ros.subscribe(PointStamped, f'{ns}/{names.MEASURED_POSITION}',
