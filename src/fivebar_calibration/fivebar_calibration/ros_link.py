@@ -2,9 +2,9 @@
 
 What it reads is what a real rig gives (docs/CONTRACT.md): ``joint_states``,
 ``measured_position``, the interferometer's ``/diagnostics``, the driver's ``~/status``, services
-and parameters; never ``sim/``. Callbacks run on the node's executor (``joint_states`` and
-``measured_position`` on the feed's, ``fivebar_interfaces_py.feed``: the node
-``<calibration node>_feed``) and keep the newest data under one condition variable; the
+and parameters; never ``sim/``. The subscriptions' callbacks run on the feed's executor
+(``fivebar_interfaces_py.feed``: the node ``<calibration node>_feed``), the service clients'
+on the node's, and keep the newest data under one condition variable; the
 procedure's thread waits on it (never the executor's thread, so a service answer always has a
 thread to complete it).
 """
@@ -111,18 +111,21 @@ class RosLink:
         self.target_pose_topic = resolve(dns, names.TARGET_POSE)
         self.corrected_pose_topic = resolve(dns, names.CORRECTED_POSE)
         g = ReentrantCallbackGroup()
-        # joint_states and samples (two messages a control cycle) on the feed's EventsExecutor:
-        # a third of the CPU the node's own executor spends a message (fivebar_interfaces_py.feed)
+        # every subscription on the feed's EventsExecutor: a third of the CPU the node's own
+        # executor spends a message (fivebar_interfaces_py.feed). joint_states and samples come
+        # twice a control cycle; the driver's status comes twice a point (the command taken, the
+        # move done), in the middle of the wait for arrival: on the node's executor each one
+        # held the GIL for a wait-set rebuild of its ~25 entities while joint_states queued
         self.feed = Feed(node)
         self.feed.subscribe(JointState, resolve(dns, names.JOINT_STATES), self._on_joints,
                             qos.LATEST_STATE)
         self.feed.subscribe(PointStamped, resolve(ins, names.MEASURED_POSITION),
                             self._on_sample, qos.SENSOR)
+        self.feed.subscribe(DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics,
+                            DIAGNOSTICS_QOS)
+        self.feed.subscribe(DiagnosticStatus, private(driver, names.DRIVER_STATUS),
+                            self._on_status, qos.LATCHED)
         self.feed.start()
-        qos.subscription(node, DiagnosticArray, names.DIAGNOSTICS, self._on_diagnostics,
-                         DIAGNOSTICS_QOS, callback_group=g)
-        qos.subscription(node, DiagnosticStatus, private(driver, names.DRIVER_STATUS),
-                         self._on_status, qos.LATCHED, callback_group=g)
 
         def client(srv_type, name: str):
             return node.create_client(srv_type, name, callback_group=g)
