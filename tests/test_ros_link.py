@@ -6,12 +6,13 @@ from __future__ import annotations
 import threading
 import time
 
+import numpy as np
 import pytest
 import rclpy
 from builtin_interfaces.msg import Time
 from rosutil import ros_context
 
-from fivebar_calibration.rig_port import RefusedError, Waits
+from fivebar_calibration.rig_port import RefusedError, RunError, Waits
 from fivebar_calibration.ros_rig import RosRig
 from fivebar_interfaces_py import conversions, names
 
@@ -93,3 +94,61 @@ def test_a_driver_that_stays_silent_is_refused_with_the_reason(rig):
     with pytest.raises(RefusedError, match=r'^no joint_states from /fivebar_driver within 0\.3 s '
                                            r'\(is the driver running\?\)$'):
         rig.check_free()
+
+
+# -- a move to where the robot already rests ----------------------------------------------------
+
+def counted(accepted: int, refused: int, last: str = ''):
+    """An idle driver's status with its command counters."""
+    return conversions.diagnostic_status(DRIVER, 0, names.STATE_IDLE, {
+        names.DRIVER_KEY_STATE: names.STATE_IDLE, names.DRIVER_KEY_ACCEPTED: accepted,
+        names.DRIVER_KEY_REFUSED: refused, names.DRIVER_KEY_LAST_COMMAND: last})
+
+
+def when_judged(rig, status) -> threading.Thread:
+    """A thread that, once the run's thread waits for joint states, feeds the next cycle's
+    joint state (the robot where it was), lets the run's thread judge it, then feeds
+    ``status``."""
+    judged = threading.Event()
+    seen = rig.d.js_seq + 1   # the next cycle's
+    check = rig._faults      # the first thing every judgement of the wait does
+
+    def faults(label: str) -> None:
+        if rig.d.js_seq >= seen:   # under the lock, as the judgement that follows
+            judged.set()
+        check(label)
+    rig._faults = faults
+
+    def run() -> None:
+        deadline = time.monotonic() + 5.0
+        with rig.d.cond:   # the waiter does not notify: look at each of its 0.1 s steps
+            while rig.d.joint_waiters == 0 and time.monotonic() < deadline:
+                rig.d.cond.wait(0.01)
+        rig._on_joints(joints())
+        judged.wait(5.0)
+        rig._on_status(status)
+    t = threading.Thread(target=run)
+    t.start()
+    return t
+
+
+@pytest.mark.parametrize('refused', [True, False])
+def test_a_move_to_where_the_robot_rests_is_judged_on_the_drivers_status(rig, refused):
+    """The driver's status of a command follows the next cycle's joint states: at the target
+    already, that joint state proves nothing, and a refusal behind it is not missed."""
+    rig.open(Waits(discovery=10.0))
+    rig._take_command_channels()
+    here = np.array(joints().position)
+    rig._on_joints(joints())
+    rig._on_status(counted(4, 1))
+    last = 'refused: joint_command: drive fault' if refused else 'accepted: joint_command'
+    feeder = when_judged(rig, counted(4 + (not refused), 1 + refused, last))
+    try:
+        if refused:
+            with pytest.raises(RunError, match='driver refused the move to point 3: refused: '):
+                rig.move(here, None, here, 1e-6, time.monotonic() + 5.0, 'point 3')
+        else:
+            assert np.array_equal(rig.move(here, None, here, 1e-6, time.monotonic() + 5.0,
+                                           'point 3'), here)
+    finally:
+        feeder.join()

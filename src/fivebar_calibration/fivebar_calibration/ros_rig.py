@@ -218,7 +218,12 @@ class RosRig(RosLink):
         with d.cond:
             self._faults(label)
             seq0 = d.js_seq
-            refused0 = int(d.status[2].get(names.DRIVER_KEY_REFUSED, 0)) if d.status else 0
+            refused0 = _count(d.status, names.DRIVER_KEY_REFUSED)
+            handled0 = refused0 + _count(d.status, names.DRIVER_KEY_ACCEPTED)
+            # the driver tells what became of a command in the status after the next cycle's
+            # joint states: a robot that rests at the target already shows no move, only the
+            # status can tell that the command was taken (else a refusal would pass unseen)
+            there = self._at_rest(expected, tol) is not None
         stamp = self.node.get_clock().now().to_msg()
         if self._pub_cmd is None or self._pub_pose is None:
             raise RunError(f'cannot command {label}: not homed in this run (RosRig.home)')
@@ -238,7 +243,11 @@ class RosRig(RosLink):
             if silent > self._silence():
                 raise RunError(f'no joint_states from {self.driver} for {silent:.1f} s while '
                                f'moving to {label} (is the driver running?)')
-            return None if d.js_seq == seq0 else self._at_rest(expected, tol)
+            handled = _count(d.status, names.DRIVER_KEY_REFUSED) + \
+                _count(d.status, names.DRIVER_KEY_ACCEPTED) > handled0
+            if d.js_seq == seq0 or (there and not handled):
+                return None
+            return self._at_rest(expected, tol)
 
         def late() -> str:
             age = time.monotonic() - d.js_time
@@ -402,6 +411,11 @@ class RosRig(RosLink):
             return None
         return DiagStatus(msg.name, status_level(msg), msg.message,
                             conversions.diagnostic_values(msg), msg.hardware_id)
+
+
+def _count(status: tuple | None, key: str) -> int:
+    """A counter of the driver's ``~/status`` as last received (0 before any)."""
+    return int(status[2].get(key, 0)) if status else 0
 
 
 def _parameter(name: str, value: Any) -> Parameter:

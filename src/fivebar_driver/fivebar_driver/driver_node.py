@@ -108,6 +108,7 @@ class DriverNode(Node):
         self._msgs = (conversions.joint_state(zero, (0.0, 0.0)),
                       conversions.pose_stamped(zero, (0.0, 0.0)))
         self._last_status: tuple | None = None
+        self._status_due = False   # a topic command taken: the next cycle publishes ~/status
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         # the control loop: its own thread at publish_rate, started when the node spins (run)
@@ -320,11 +321,19 @@ class DriverNode(Node):
             elif kind == 'fault' and result:
                 self.get_logger().error(f'drive fault: {result}; motion refused until '
                                         '~/reset_fault')
-        if events:
+        if events or self._status_due:
+            self._status_due = False
             self.publish_status()
 
     # -- commands --------------------------------------------------------------------------
-    def record_command(self, what: str, reason: str | None, accepted_text: str = '') -> None:
+    def record_command(self, what: str, reason: str | None, accepted_text: str = '',
+                       next_cycle: bool = False) -> None:
+        """Count a command and say what became of it on ``~/status``: at once, or with
+        ``next_cycle`` (the topic commands) in the next control cycle, after its joint states.
+
+        A topic command then costs its callback no status message (the loop's lock is held
+        meanwhile), and a move done within that cycle shows in one status, not two.
+        """
         if reason:
             self.refused += 1
             self.last_command = f'refused: {what}: {reason}'
@@ -332,26 +341,30 @@ class DriverNode(Node):
         else:
             self.accepted += 1
             self.last_command = f'accepted: {what}{accepted_text}'
-        self.publish_status()
+        if next_cycle:
+            self._status_due = True
+        else:
+            self.publish_status()
 
     def _on_joint_command(self, msg: JointState) -> None:
         try:
             q = conversions.joint_positions(msg)
         except ValueError as exc:
-            self.record_command(names.JOINT_COMMAND, str(exc))
+            self.record_command(names.JOINT_COMMAND, str(exc), next_cycle=True)
             return
         reason = self.controller.move_joints(q)
-        self.record_command(names.JOINT_COMMAND, reason,
-                     f' to ({q[0]:.6f}, {q[1]:.6f}) rad')
+        self.record_command(names.JOINT_COMMAND, reason, f' to ({q[0]:.6f}, {q[1]:.6f}) rad',
+                            next_cycle=True)
 
     def _on_target_pose(self, msg: PoseStamped) -> None:
         try:
             xy = conversions.pose_xy(msg, names.BASE_FRAME)
         except ValueError as exc:
-            self.record_command(names.TARGET_POSE, str(exc))
+            self.record_command(names.TARGET_POSE, str(exc), next_cycle=True)
             return
         reason = self.controller.move_pose(xy)
-        self.record_command(names.TARGET_POSE, reason, f' to ({xy[0]:.6f}, {xy[1]:.6f}) m')
+        self.record_command(names.TARGET_POSE, reason, f' to ({xy[0]:.6f}, {xy[1]:.6f}) m',
+                            next_cycle=True)
 
     async def _on_home(self, request: Trigger.Request,
                        response: Trigger.Response) -> Trigger.Response:
