@@ -37,6 +37,15 @@ def joints():
     return conversions.joint_state(Time(), [0.785, 2.356])
 
 
+def await_waiter(rig) -> bool:
+    """Block (up to 5 s) until the run's thread waits for joint states; whether it does."""
+    deadline = time.monotonic() + 5.0
+    with rig.d.cond:   # the waiter does not notify: look at each of its 0.1 s steps
+        while rig.d.joint_waiters == 0 and time.monotonic() < deadline:
+            rig.d.cond.wait(0.01)
+        return rig.d.joint_waiters > 0
+
+
 def killed(rig) -> None:
     """The driver's joint states stop: as if the last one came longer ago than the limit."""
     rig.d.js_time -= rig._silence() + 0.5
@@ -72,12 +81,8 @@ def test_a_start_waits_for_a_silent_drivers_joint_states_then_disregards_its_old
     killed(rig)   # and started again, but nothing of the new driver has arrived yet
 
     def new_driver_heard() -> None:   # its first joint state, once check_free waits for it
-        deadline = time.monotonic() + 5.0
-        with rig.d.cond:   # the waiter does not notify: look at each of its 0.1 s steps
-            while rig.d.joint_waiters == 0 and time.monotonic() < deadline:
-                rig.d.cond.wait(0.01)
-            if rig.d.joint_waiters:
-                rig._on_joints(joints())
+        if await_waiter(rig):
+            rig._on_joints(joints())
     feeder = threading.Thread(target=new_driver_heard)
     feeder.start()
     try:
@@ -120,10 +125,7 @@ def when_judged(rig, status) -> threading.Thread:
     rig._faults = faults
 
     def run() -> None:
-        deadline = time.monotonic() + 5.0
-        with rig.d.cond:   # the waiter does not notify: look at each of its 0.1 s steps
-            while rig.d.joint_waiters == 0 and time.monotonic() < deadline:
-                rig.d.cond.wait(0.01)
+        await_waiter(rig)
         rig._on_joints(joints())
         judged.wait(5.0)
         rig._on_status(status)
