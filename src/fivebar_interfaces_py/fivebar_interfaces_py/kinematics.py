@@ -173,16 +173,24 @@ def singularity_measures(
     leg is stretched out or folded). dk: |sin| of the angle between the two distal links (0 when
     they are aligned and the direct kinematics degenerates).
     """
-    # in components, not stacked (..., 2) arrays: the driver checks every commanded target
-    # with this, and for one point numpy's per-call cost is all there is
     q = np.asarray(q, dtype=float)
-    c = np.asarray(c, dtype=float)
+    return _singularity_of(_elbow_terms(q, p), np.asarray(c, dtype=float), p)
+
+
+def _singularity_of(elbow: tuple[np.ndarray, ...], c: np.ndarray,
+                    p: FiveBarParams) -> tuple[np.ndarray, np.ndarray]:
+    """``singularity_measures`` from the elbow terms of ``_elbow_terms`` (a1x, a1y, dx, dy) and
+    the end points c (..., 2): ``forward`` has the terms already, so the cos and sin of q are
+    taken once. In components, not stacked (..., 2) arrays: the driver checks every commanded
+    target with this, and for one point numpy's per-call cost is all there is."""
+    a1x, a1y, dx, dy = elbow
+    a2x, a2y = a1x + dx, a1y + dy
     cx, cy = c[..., 0], c[..., 1]
-    p1x, p1y = p.l11 * np.cos(q[..., 0]), p.l11 * np.sin(q[..., 0])   # motor 1 -> elbow 1
-    p2x, p2y = p.l12 * np.cos(q[..., 1]), p.l12 * np.sin(q[..., 1])   # motor 2 -> elbow 2
-    d1x, d1y = cx - (p.e + p1x), cy - p1y                             # elbow 1 -> end point
-    d2x, d2y = cx - (p2x - p.e), cy - p2y                             # elbow 2 -> end point
-    ik = np.minimum(_sin_between(p1x, p1y, d1x, d1y), _sin_between(p2x, p2y, d2x, d2y))
+    d1x, d1y = cx - a1x, cy - a1y   # elbow 1 -> end point
+    d2x, d2y = cx - a2x, cy - a2y   # elbow 2 -> end point
+    # against the proximal links: motor 1 (e, 0) -> elbow 1, motor 2 (-e, 0) -> elbow 2
+    ik = np.minimum(_sin_between(a1x - p.e, a1y, d1x, d1y),
+                    _sin_between(a2x + p.e, a2y, d2x, d2y))
     dk = _sin_between(d1x, d1y, d2x, d2y)
     return ik, dk
 
@@ -286,10 +294,10 @@ def forward(
     With ``classify=False`` the singularity measures are skipped (status only tells reach):
     fits evaluate the model many times and check singularities once, on the result.
     """
-    c, reach_ok, _ = _forward_parts(q, p)
+    c, reach_ok, t = _forward_parts(q, p)
     if not classify:
         return KinematicsResult(c, _reach_status(reach_ok))
-    ik, dk = singularity_measures(q, c, p)
+    ik, dk = _singularity_of((t.a1x, t.a1y, t.dx, t.dy), c, p)
     return KinematicsResult(c, _classify(reach_ok, ik, dk, margin), {'ik': ik, 'dk': dk})
 
 
