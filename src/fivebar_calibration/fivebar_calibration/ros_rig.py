@@ -219,7 +219,7 @@ class RosRig(RosLink):
             self._faults(label)
             seq0 = d.js_seq
             refused0 = _count(d.status, names.DRIVER_KEY_REFUSED)
-            handled0 = refused0 + _count(d.status, names.DRIVER_KEY_ACCEPTED)
+            handled0 = _handled(d.status)
             # the driver tells what became of a command in the status after the next cycle's
             # joint states: a robot that rests at the target already shows no move, only the
             # status can tell that the command was taken (else a refusal would pass unseen)
@@ -243,9 +243,7 @@ class RosRig(RosLink):
             if silent > self._silence():
                 raise RunError(f'no joint_states from {self.driver} for {silent:.1f} s while '
                                f'moving to {label} (is the driver running?)')
-            handled = _count(d.status, names.DRIVER_KEY_REFUSED) + \
-                _count(d.status, names.DRIVER_KEY_ACCEPTED) > handled0
-            if d.js_seq == seq0 or (there and not handled):
+            if d.js_seq == seq0 or (there and _handled(d.status) <= handled0):
                 return None
             return self._at_rest(expected, tol)
 
@@ -416,6 +414,11 @@ class RosRig(RosLink):
 def _count(status: tuple | None, key: str) -> int:
     """A counter of the driver's ``~/status`` as last received (0 before any)."""
     return int(status[2].get(key, 0)) if status else 0
+
+
+def _handled(status: tuple | None) -> int:
+    """The commands the driver's ``~/status`` has counted, accepted or refused."""
+    return _count(status, names.DRIVER_KEY_ACCEPTED) + _count(status, names.DRIVER_KEY_REFUSED)
 
 
 def _parameter(name: str, value: Any) -> Parameter:
