@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 import rclpy
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from rosutil import ros_context
+from std_srvs.srv import Trigger
 
 from fivebar_calibration.rig_port import RefusedError, RunError, Waits
 from fivebar_calibration.ros_rig import RosRig
@@ -152,5 +154,34 @@ def test_a_move_to_where_the_robot_rests_is_judged_on_the_drivers_status(rig, re
         else:
             assert np.array_equal(rig.move(here, None, here, 1e-6, time.monotonic() + 5.0,
                                            'point 3'), here)
+    finally:
+        feeder.join()
+
+
+# -- zeroing -------------------------------------------------------------------------------------
+
+def diagnostics(epoch: int) -> DiagnosticArray:
+    """The interferometer's diagnostics, measuring, at zero_epoch ``epoch``."""
+    return DiagnosticArray(status=[conversions.diagnostic_status(
+        '/' + names.INTERFEROMETER_NODE, 0, 'measuring',
+        {names.DIAG_BEAM: names.BEAM_OK, names.DIAG_ZERO_EPOCH: epoch})])
+
+
+def test_a_zero_waits_for_the_epoch_its_answer_names_not_for_diagnostics_sent_before_it(rig):
+    """Seen once in the suite (calibrate --once on a loaded machine): the run had no
+    diagnostics yet when it zeroed, took the periodic ones sent just before the zero (epoch 0)
+    as the zero's, then stopped on the zero's own (epoch 1) as a re-zero by someone else."""
+    def new_epoch_heard() -> None:
+        if await_waiter(rig):
+            rig._on_diagnostics(diagnostics(1))
+    feeder = threading.Thread(target=new_epoch_heard)
+
+    def call(client, request, timeout, what, **kw):   # the interferometer's ~/zero
+        rig._on_diagnostics(diagnostics(0))   # sent before the zero, received with its answer
+        feeder.start()
+        return Trigger.Response(success=True, message='zeroed: zero_epoch 1')
+    rig.call = call
+    try:
+        assert rig.zero() == '1'
     finally:
         feeder.join()

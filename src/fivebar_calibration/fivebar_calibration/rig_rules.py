@@ -131,6 +131,7 @@ def status_switch_to_index(values: Mapping[str, str] | None,
 #: decimals), with room for the rounding.
 ANSWER_RESOLUTION = math.radians(0.0006)
 _ANSWER_D = re.compile(r'switch-to-index (-?\d+(?:\.\d+)?) deg')
+_ANSWER_EPOCH = re.compile(r'\bzero_epoch (-?\d+)\b')
 
 
 def status_record_d0(values: Mapping[str, str]) -> np.ndarray:
@@ -147,6 +148,13 @@ def answer_switch_to_index(answer: str) -> np.ndarray | None:
     """The switch-to-index distances (rad) a homing answer states, None if it does not."""
     found = _ANSWER_D.findall(answer or '')
     return np.radians([float(x) for x in found[:2]]) if len(found) >= 2 else None
+
+
+def answer_zero_epoch(answer: str) -> str | None:
+    """The zero_epoch a ``~/zero`` answer states (``zeroed: zero_epoch N``, as the diagnostics
+    show it), None if it does not."""
+    found = _ANSWER_EPOCH.search(answer or '')
+    return found.group(1) if found else None
 
 
 def calibration_record(cal_id: str, date: str, robot_id: str, d0: np.ndarray,

@@ -185,14 +185,19 @@ class RosRig(RosLink):
             raise RunError(f'interferometer refused zeroing: {res.message}')
         with d.cond:
             seq1 = d.diag_seq
+        # diagnostics sent before the zero can arrive after its answer (topic and service are
+        # not ordered): an answer that names the zero's epoch is waited for exactly
+        said = rules.answer_zero_epoch(res.message)
 
         def zeroed():
-            # the zero counts the epoch up: diagnostics that still show the old epoch count only
-            # once they were received after the answer (sent before the zero, seen after it)
             if d.diag is None or d.diag[3] <= seq0 or \
                     d.diag[1].get(names.DIAG_BEAM) != names.BEAM_OK:
                 return None
             epoch = d.diag[1].get(names.DIAG_ZERO_EPOCH)
+            if said is not None:
+                return d.diag if epoch == said else None
+            # else the zero counts the epoch up (a restarted sensor counts from 0 again), and
+            # diagnostics received after the answer are the best evidence left
             return d.diag if epoch0 is None or epoch != epoch0 or d.diag[3] > seq1 else None
         diag = self.wait(zeroed, DIAGNOSTICS_TIMEOUT,
                          f'diagnostics of {self.interferometer} after zeroing')
