@@ -12,11 +12,22 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 # when this process and every node it starts create their first participant
 os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE',
                       str(Path(__file__).with_name('fastdds_discovery.xml')))
+# one BLAS thread per process (this one and every node it starts): two test workers already
+# fill the 2 cores, and OpenBLAS's own pool costs ~0.3 s of CPU at each process's start
+# (its threads spin after numpy's import) for matrices far too small to share out
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
 from rosutil import NodeProcess, RosHarness, allocate_domain, ros_env  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
+
+
+def pytest_collection_modifyitems(config, items):
+    """The multi-process tests (marker ``ros``) first, each group in its own order: they are
+    the long ones, so the in-process tests fill the end of the run on both workers instead of
+    one worker finishing a long test alone."""
+    items.sort(key=lambda item: item.get_closest_marker('ros') is None)
 
 
 @pytest.fixture
