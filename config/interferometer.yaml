@@ -8,6 +8,7 @@
     beam_misalignment: 0.0          # rad, added to the sim_profile's frame_rotation
     rate: 100.0                     # Hz
     diagnostics_period: 1.0         # s, /diagnostics (and on every change); read only
+    zero_timeout: 4.0               # s, ~/zero waits this long for a position; read only
     beam_interrupted: false         # fault injection
     seed: -1                        # -1 = fresh entropy
     sim_profile: ''                 # give the driver's profile to see its frame_rotation

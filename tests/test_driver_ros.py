@@ -42,6 +42,11 @@ def interferometer_args(*extra: str) -> list[str]:
             '-p', 'noise_sigma:=[0.0, 0.0]', '-p', 'resolution:=0.0', '-p', 'seed:=3', *extra]
 
 
+#: The tests whose ~/zero must fail wait for it this long (wall s), not the default 4 s; the
+#: driver publishes its ground truth every 10 ms when it runs.
+SHORT_ZERO = ('-p', 'zero_timeout:=1.5')
+
+
 class Rig(RigView):
     """Test-side view of one driver (and its interferometer) in namespace ``ns``."""
 
@@ -332,7 +337,7 @@ def test_calibration_file_loaded_at_start_and_malformed_file_refused(spawn, ros,
 def test_beam_interruption_zeroing_and_frame_rotation(spawn, ros):
     # the extended_errors profile rotates the interferometer frame by 2e-4 rad
     spawn('fivebar_driver', 'interferometer', *interferometer_args(
-        '-p', 'sim_profile:=extended_errors', '-p', 'beam_misalignment:=1.0e-4'))
+        '-p', 'sim_profile:=extended_errors', '-p', 'beam_misalignment:=1.0e-4', *SHORT_ZERO))
     rig = Rig(ros)
     # before any ground truth the beams cannot be zeroed
     res = ros.call(Trigger, f'{rig.interferometer}/zero')
@@ -476,7 +481,7 @@ def test_zero_uses_a_ground_truth_stamped_after_the_request(spawn, ros):
     """~/zero never zeroes on a ground truth that predates the request: with the driver frozen
     (SIGSTOP) it fails with the reason even though the last ground truth is a moment old."""
     drv = spawn('fivebar_driver', 'driver', *driver_args())
-    spawn('fivebar_driver', 'interferometer', *interferometer_args())
+    spawn('fivebar_driver', 'interferometer', *interferometer_args(*SHORT_ZERO))
     rig = Rig(ros)
     rig.wait_diag(lambda d: d['message'].startswith('not zeroed'), 'ground truth arrives')
     # the frozen driver must be the only source of ground truth in this test's domain (a loaded
@@ -493,7 +498,7 @@ def test_zero_uses_a_ground_truth_stamped_after_the_request(spawn, ros):
         os.killpg(drv.proc.pid, signal.SIGCONT)
     assert not res.success
     assert res.message == ('cannot zero: no ground truth on sim/ground_truth stamped after the '
-                           'request within 4 s')
+                           'request within 1.5 s')
     assert rig.diag()['zeroed'] == 'false'
     res = ros.call(Trigger, f'{rig.interferometer}/zero')   # the driver runs again
     assert res.success and res.message == 'zeroed: zero_epoch 1', res.message

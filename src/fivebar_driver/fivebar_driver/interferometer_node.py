@@ -13,7 +13,7 @@ Time: a sample carries the stamp of the position it measured (for the simulation
 truth's: the simulation instant the driver describes), not the time it is published, so a sample
 is never dated later than the position it shows however late it leaves (load, high
 time_scale). ``~/zero`` zeroes on a position stamped at or after the request (it waits up to
-``ZERO_TIMEOUT``), never on the last one received, which a busy executor may have taken from
+``zero_timeout``), never on the last one received, which a busy executor may have taken from
 its queue long after it was sent (the driver and this node share one ROS clock).
 """
 
@@ -47,10 +47,6 @@ SUMMARY = ('interferometer: two-axis position sensor (the sim backend: a simulat
            'laser interferometer reading sim/ground_truth).\nTopics: measured_position (pub, '
            'frame interferometer, m), /diagnostics (pub); sim/ground_truth (sub, sim backend). '
            'Services: ~/zero, ~/interrupt_beam (sim backend).')
-#: Wall time (s) ~/zero waits for a position stamped after the request (the driver's slowest
-#: publish_rate is 1 Hz; a driver restarted under load can take seconds to be matched again).
-#: Below the calibration's default service_timeout (5 s), which waits for this answer.
-ZERO_TIMEOUT = 4.0
 #: Every parameter any interferometer node may declare, for -h.
 ALL_PARAMS = hardware.all_params(hardware.SENSOR_BACKENDS, params.INTERFEROMETER_PARAMS)
 
@@ -174,7 +170,8 @@ class InterferometerNode(Node):
             if not waiter.done():
                 waiter.set_result(False)
 
-        timer = self.create_timer(ZERO_TIMEOUT, expire, callback_group=ReentrantCallbackGroup())
+        limit = self._value(names.P_ZERO_TIMEOUT)
+        timer = self.create_timer(limit, expire, callback_group=ReentrantCallbackGroup())
         try:
             fresh = await waiter
         finally:
@@ -184,7 +181,7 @@ class InterferometerNode(Node):
         if not fresh:
             response.success = False
             response.message = (f'cannot zero: no {self.sensor.source} stamped after the '
-                                f'request within {ZERO_TIMEOUT:g} s')
+                                f'request within {limit:g} s')
             self.get_logger().error(response.message)
             return response
         if self.simulation is not None and self._value(names.P_BEAM_INTERRUPTED):

@@ -194,6 +194,12 @@ INTERFEROMETER_PARAMS = (
     ParamSpec(names.P_DIAGNOSTICS_PERIOD, 1.0,
               'period of /diagnostics (also published on every change)', 's', (0.05, 10.0),
               read_only=True),
+    # the driver's slowest publish_rate is 1 Hz, and a driver restarted under load can take
+    # seconds to be matched again; keep it below the calibration's service_timeout (default
+    # 5 s), which waits for this answer
+    ParamSpec(names.P_ZERO_TIMEOUT, 4.0,
+              'how long ~/zero waits for a position stamped after the request before it fails',
+              's', (0.1, 60.0), read_only=True),
 )
 
 #: Parameters of the simulated interferometer (backend 'sim'), declared only for that backend.

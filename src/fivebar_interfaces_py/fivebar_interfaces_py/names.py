@@ -95,6 +95,7 @@ P_RESOLUTION = 'resolution'              # double, m
 P_MISALIGNMENT = 'beam_misalignment'     # double, rad
 P_RATE = 'rate'                          # double, Hz
 P_DIAGNOSTICS_PERIOD = 'diagnostics_period'   # double, s (read only)
+P_ZERO_TIMEOUT = 'zero_timeout'         # double, s (read only)
 P_BEAM_INTERRUPTED = 'beam_interrupted'  # bool (fault injection)
 P_SEED = 'seed'                          # int: noise seed, -1 = fresh entropy
 
