@@ -34,8 +34,11 @@ RECORD = (names.P_HOME_POSITION, names.P_LINK_LENGTHS, names.P_CALIBRATION_ID,
           names.P_CALIBRATION_SWITCH_TO_INDEX, names.P_CALIBRATED_REGION)
 #: The second run of the lease test: a lease of 8 s, and a verification after adoption long
 #: enough to be hit (6 held-out points of 125 samples at the rig's 250 Hz: about 3 s of the lease).
+#: Its sweep is the smallest that identifies (2 x 2 points, the home offsets alone): at 125
+#: samples a point, every point costs 0.5 s before the adoption.
 LONG_VERIFICATION = {names.P_CAL_LEASE: 8.0, names.P_CAL_VERIFY_POINTS: 6,
-                     names.P_CAL_SAMPLES: 125, names.P_CAL_SERVICE_TIMEOUT: 3.0}
+                     names.P_CAL_SAMPLES: 125, names.P_CAL_SERVICE_TIMEOUT: 3.0,
+                     names.P_CAL_GRID_SIZE: 2, names.P_CAL_PARAM_SET: 'home'}
 P = 2.0 * math.pi / 64   # index period, rad
 #: The slip test's sensor and calibration: absolute mode. corrected_pose is an absolute
 #: position, and a calibration from displacements determines the model's absolute offset less
