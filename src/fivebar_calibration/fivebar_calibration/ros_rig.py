@@ -240,7 +240,7 @@ class RosRig(RosLink):
         def arrived():
             self._faults(label)
             st = d.status
-            if st is not None and int(st[2].get(names.DRIVER_KEY_REFUSED, 0)) > refused0 and \
+            if st is not None and _count(st, names.DRIVER_KEY_REFUSED) > refused0 and \
                     str(st[2].get(names.DRIVER_KEY_LAST_COMMAND, '')).startswith('refused'):
                 raise RunError(f'driver refused the move to {label}: '
                                f'{st[2][names.DRIVER_KEY_LAST_COMMAND]}')
