@@ -131,7 +131,7 @@ def status_switch_to_index(values: Mapping[str, str] | None,
 #: decimals), with room for the rounding.
 ANSWER_RESOLUTION = math.radians(0.0006)
 _ANSWER_D = re.compile(r'switch-to-index (-?\d+(?:\.\d+)?) deg')
-_ANSWER_EPOCH = re.compile(r'\bzero_epoch (-?\d+)\b')
+_ANSWER_EPOCH = re.compile(rf'\b{names.DIAG_ZERO_EPOCH} (-?\d+)\b')
 
 
 def status_record_d0(values: Mapping[str, str]) -> np.ndarray:

@@ -190,7 +190,9 @@ class InterferometerNode(Node):
         status = self.sensor.status()
         response.success = True
         # never the zero point itself: it may be ground truth, which the calibration must not see
-        response.message = f'zeroed: zero_epoch {status.values[names.DIAG_ZERO_EPOCH]}'
+        # the epoch by its diagnostics key: the calibration waits for diagnostics showing it
+        response.message = (f'zeroed: {names.DIAG_ZERO_EPOCH} '
+                            f'{status.values[names.DIAG_ZERO_EPOCH]}')
         self.get_logger().info(response.message)
         self._publish_diagnostics()
         return response

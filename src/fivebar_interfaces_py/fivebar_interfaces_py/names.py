@@ -228,6 +228,7 @@ LOOP_KEY_STATE = 'state'                 # DRIVER_STATES
 #   * MEASURED_POSITION (geometry_msgs/PointStamped, frame INTERFEROMETER_FRAME, m, qos.SENSOR),
 #     stamped when the measured position was true;
 #   * ZERO (std_srvs/Trigger): zero on a position measured after the request;
+#     on success the message names the new epoch, 'zeroed: zero_epoch N' (DIAG_ZERO_EPOCH);
 #   * DIAGNOSTICS: one DiagnosticStatus named after the node's fully qualified name with the
 #     keys below (level OK measuring, WARN not zeroed / no signal, ERROR beam interrupted).
 DIAG_MODE = 'mode'                       # MODES: 'displacement' | 'absolute'
