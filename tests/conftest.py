@@ -60,3 +60,31 @@ def spawn(ros_domain, tmp_path):
         proc.interrupt()
     for proc in reversed(procs):
         proc.stop()
+
+
+@pytest.fixture
+def make_driver(ros_domain):
+    """make(**parameters) -> a DriverNode in this process, with a Context of its own, nothing
+    spun (construction, parameter sets and ``_tick`` are synchronous); closed at teardown."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from fivebar_driver.driver_node import DriverNode
+    from fivebar_interfaces_py import names
+    made = []
+
+    def make(**overrides):
+        context = Context()
+        rclpy.init(context=context, domain_id=ros_domain)
+        values = {names.P_SIM_PROFILE: 'paper_simulation', names.P_SIM_SEED: 1, **overrides}
+        node = DriverNode(context=context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in values.items()])
+        made.append((node, context))
+        return node
+
+    yield make
+    for node, context in made:
+        node.close('test end')
+        node.destroy_node()
+        context.try_shutdown()

@@ -91,32 +91,7 @@ def test_in_calibrated_region():
     assert calibration_record.region_state(box, None) == names.FLAG_UNKNOWN
 
 
-# -- the node, in this process ---------------------------------------------------------------
-
-@pytest.fixture
-def make_driver(ros_domain):
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.parameter import Parameter
-
-    from fivebar_driver.driver_node import DriverNode
-    made = []
-
-    def make(**overrides):
-        context = Context()
-        rclpy.init(context=context, domain_id=ros_domain)
-        values = {names.P_SIM_PROFILE: 'paper_simulation', names.P_SIM_SEED: 1, **overrides}
-        node = DriverNode(context=context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in values.items()])
-        made.append((node, context))
-        return node
-
-    yield make
-    for node, context in made:
-        node.close('test end')
-        node.destroy_node()
-        context.try_shutdown()
-
+# -- the node, in this process (conftest.make_driver) ---------------------------------------
 
 def test_the_driver_refuses_a_foreign_file_at_start_and_runs_on_nominal_values(
         make_driver, tmp_path):

@@ -283,9 +283,12 @@ class DriverNode(Node):
     # -- control loop ----------------------------------------------------------------------
     @while_context_ok
     def _tick(self) -> None:
+        # the cycle's messages carry the instant the cycle began, before the drives are read
+        # (as ros2_control stamps a read with its loop's time): equally spaced stamps, not
+        # later by the cycle's own work (a new move's plan, the checks)
+        stamp = self.get_clock().now().to_msg()
         # fixed simulated step: a late tick slows the simulation instead of jumping it
         events = self.controller.update(self._time_scale / self._rate)
-        stamp = self.get_clock().now().to_msg()
         c = self.controller
         q = c.believed()
         plan = c.cycle_plan
