@@ -65,9 +65,19 @@ def mad_inliers(samples: np.ndarray, k: float = 5.0, min_scale: float = 1e-9) ->
     x = np.asarray(samples, dtype=float)
     if x.shape[0] == 0:
         return np.zeros(0, dtype=bool)
-    med = np.median(x, axis=0)
-    scale = np.maximum(MAD_TO_SIGMA * np.median(np.abs(x - med), axis=0), min_scale)
-    return np.all(np.abs(x - med) <= k * scale, axis=1)
+    med = median_rows(x)
+    dev = np.abs(x - med)
+    scale = np.maximum(MAD_TO_SIGMA * median_rows(dev), min_scale)
+    return np.all(dev <= k * scale, axis=1)
+
+
+def median_rows(x: np.ndarray) -> np.ndarray:
+    """``np.median(x, axis=0)`` of finite samples (N >= 1, ...), the same values, by a sort: for
+    the few samples of a point np.median's own machinery costs ~10 times the sort (the run's
+    thread judges each point's window with it while the next command waits)."""
+    s = np.sort(x, axis=0)
+    m = s.shape[0] // 2
+    return s[m] if s.shape[0] % 2 else (s[m - 1] + s[m]) / 2.0
 
 
 def average(samples: np.ndarray, min_samples: int = 1, mad_k: float = 5.0,
@@ -110,6 +120,7 @@ class SampleWindow:
     raw: list = field(default_factory=list)
     stamps: list = field(default_factory=list)
     early: int = 0
+    _averaged: tuple | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.count < 1:
@@ -148,7 +159,19 @@ class SampleWindow:
         return np.array(self.raw, dtype=float).reshape(-1, 2)
 
     def _average(self, raw: np.ndarray) -> Reading:
-        return average(raw, self.count, self.mad_k, self.max_abs, self.min_scale)
+        # the average of the samples so far, kept until the next one: ``done`` then
+        # ``reading`` of the same samples average them once
+        if self._averaged is not None and self._averaged[0] == len(raw):
+            result = self._averaged[1]
+        else:
+            try:
+                result = average(raw, self.count, self.mad_k, self.max_abs, self.min_scale)
+            except SamplingError as exc:
+                result = str(exc)
+            self._averaged = (len(raw), result)
+        if isinstance(result, str):
+            raise SamplingError(result)
+        return result
 
     def reading(self) -> Reading:
         """The robust average so far, with the raw samples and their stamps; SamplingError with
