@@ -31,6 +31,7 @@ UNHOMED, HOMING, IDLE, MOVING = (names.STATE_UNHOMED, names.STATE_HOMING, names.
                                  names.STATE_MOVING)
 #: Points checked along a joint-space path for reach and singularities.
 PATH_SAMPLES = 33
+_PATH_FRACTIONS = np.linspace(0.0, 1.0, PATH_SAMPLES)[:, None]
 
 
 @dataclass
@@ -142,16 +143,16 @@ class Controller:
             if not lo[i] <= q[i] <= hi[i]:
                 return (f'{name} target {q[i]:.4f} rad outside joint limits '
                         f'[{lo[i]:.4f}, {hi[i]:.4f}] rad')
-        margin = self.limits.singularity_margin
-        end = kinematics.forward(q, self.model, margin)
-        if not end.ok:
-            return f'target {kinematics.STATUS_TEXT[int(end.status)]}'
-        s = np.linspace(0.0, 1.0, PATH_SAMPLES)[:, None]
+        # the target itself, then the straight joint path to it: one kinematics call
+        s = _PATH_FRACTIONS
         start = self.believed()
-        path = kinematics.forward(start + (q - start) * s, self.model, margin)
-        bad = np.flatnonzero(~path.ok)
+        status = kinematics.forward(np.vstack([q, start + (q - start) * s]), self.model,
+                                    self.limits.singularity_margin).status
+        if status[0] != kinematics.OK:
+            return f'target {kinematics.STATUS_TEXT[int(status[0])]}'
+        bad = np.flatnonzero(status[1:] != kinematics.OK)
         if bad.size:
-            return (f'path to target passes {kinematics.STATUS_TEXT[int(path.status[bad[0]])]}'
+            return (f'path to target passes {kinematics.STATUS_TEXT[int(status[1 + bad[0]])]}'
                     f' at {100.0 * float(s[bad[0], 0]):.0f} % of the move')
         return None
 
