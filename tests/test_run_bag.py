@@ -345,3 +345,56 @@ def test_a_user_bag_of_two_rigs_needs_the_namespace(tmp_path):
     assert res.returncode == 0, res.stderr
     assert np.allclose(json.loads(res.stdout)['home_position'], PAPER_EXPERIMENT.home,
                        atol=2e-4)
+
+
+def _reading(n: int = 3) -> sampling.Reading:
+    window = sampling.SampleWindow(0.0, n)
+    for k in range(n):
+        window.offer(1.0 + k, (0.01, 0.02))
+    return window.reading()
+
+
+def test_the_writer_holds_a_points_samples_until_the_next_arrival(tmp_path):
+    # the writer works in the dwell at a point, not while the run waits for an arrival: what a
+    # point's samples and a command give it waits for the next arrival (or sync, close)
+    class Recorder(BagRecorder):
+        HOLD_LIMIT = 60.0   # the test's own bound: only the run's calls free the writer
+
+    rec = Recorder()
+    rec.open(tmp_path)
+    writer = rec._thread
+    assert writer is not None
+    rec.command(np.array([0.1, 2.0]), None)
+    assert not writer._free.is_set()
+    rec.arrival(np.array([0.1, 2.0]))
+    rec.sync()
+    written = rec.count
+    assert written == 2   # command and arrival
+    rec.samples(_reading())
+    rec.command(np.array([0.2, 2.1]), None)
+    assert not writer._free.is_set() and writer._jobs.unfinished_tasks == 2
+    rec.arrival(np.array([0.2, 2.1]))
+    rec.sync()
+    assert rec.count == written + 3 + 1 + 1   # the samples, the command, the arrival
+    rec.close()
+
+
+def test_a_held_writer_writes_after_its_limit_and_never_blocks_the_run(tmp_path):
+    class Recorder(BagRecorder):
+        HOLD_LIMIT = 0.05
+        QUEUE_BOUND = 8
+
+    rec = Recorder()
+    rec.open(tmp_path)
+    writer = rec._thread
+    assert writer is not None
+    done = threading.Event()
+    rec.samples(_reading())     # held, and no arrival follows (the sweep ended)
+    rec._put(done.set)
+    assert done.wait(10.0), 'a held writer never wrote what it held'
+    # a queue half taken frees the writer: the run never waits for a hold
+    rec.samples(_reading())
+    for _ in range(Recorder.QUEUE_BOUND // 2):
+        rec._put(lambda: None)
+    assert writer._free.is_set()
+    rec.close()

@@ -21,10 +21,13 @@ Each call takes its log time when it is made, strictly increasing (the recorder'
 messages are built, serialised and written in a writer thread of the recorder's own, in the
 order of the calls, so the run's thread does not wait for the file between a reading and the
 next command (at most ``QUEUE_BOUND`` calls wait; a full queue holds the run, nothing is
-dropped). The MCAP writer keeps its messages in an in-memory chunk: after each point
-(``samples``) and each meta, diagnostics or result record the chunk is closed and the file
-flushed to the OS, so a writer killed mid-run leaves every point the writer thread had written
-on disk (``bag_read`` recovers them). ``close`` (the procedure calls it at the end of every run,
+dropped). The writer works while the run waits for the sensor at a point: what it is given from
+a point's samples or a command waits for the next arrival (at most ``HOLD_LIMIT``, 1 s), and is
+written while the next point's samples are taken. The MCAP writer keeps its messages in an
+in-memory chunk: after each point (``samples``) and each meta, diagnostics or result record the
+chunk is closed and the file flushed to the OS, so a writer killed mid-run leaves every point
+the writer thread had written on disk (``bag_read`` recovers them): all but the last one or
+two, whose rows the sweep CSV has. ``close`` (the procedure calls it at the end of every run,
 aborted or not) writes everything still queued, then the library writes the MCAP summary and
 ``metadata.yaml``, and ``close`` fsyncs both. An error of the writer thread is raised by the
 next call or by ``close`` (``recording.SafeRecorder`` then stops the recording with a warning).
@@ -72,11 +75,18 @@ def _split(ns: int) -> tuple[int, int]:
 class _WriterThread:
     """Runs jobs ``fn(*args)`` in order in a thread of its own, at most ``bound`` waiting (a
     full queue makes ``put`` wait: nothing is dropped). The first error stops the jobs after it
-    and is raised by the next ``put``, ``sync`` or ``stop``."""
+    and is raised by the next ``put``, ``sync`` or ``stop``.
 
-    def __init__(self, bound: int) -> None:
+    ``hold`` keeps the next jobs waiting until ``free``, for at most ``hold_limit`` s, and never
+    once half the queue is taken: the run's thread cannot be made to wait by a hold.
+    """
+
+    def __init__(self, bound: int, hold_limit: float) -> None:
         self._jobs: queue.Queue = queue.Queue(bound)
         self._error: BaseException | None = None
+        self._free = threading.Event()
+        self._free.set()
+        self._hold_limit = hold_limit
         self._thread = threading.Thread(target=self._loop, daemon=True, name='fivebar-bag')
         self._thread.start()
 
@@ -87,11 +97,19 @@ class _WriterThread:
                 if job is None:
                     return
                 if self._error is None:
+                    if not self._free.wait(self._hold_limit):
+                        self._free.set()   # held too long: written now, and what follows
                     job[0](*job[1])
             except BaseException as exc:  # raised in the run's thread by put/sync/stop
                 self._error = exc
             finally:
                 self._jobs.task_done()
+
+    def hold(self) -> None:
+        self._free.clear()
+
+    def free(self) -> None:
+        self._free.set()
 
     def check(self) -> None:
         if self._error is not None:
@@ -99,15 +117,19 @@ class _WriterThread:
 
     def put(self, fn: Callable[..., None], *args: Any) -> None:
         self.check()
+        if self._jobs.qsize() >= self._jobs.maxsize // 2:
+            self.free()
         self._jobs.put((fn, args))
 
     def sync(self) -> None:
         """Wait until every job put so far has run."""
+        self.free()
         self._jobs.join()
         self.check()
 
     def stop(self) -> None:
         """Run every job put so far, then end the thread."""
+        self.free()
         if self._thread.is_alive():
             self._jobs.put(None)
             self._thread.join()
@@ -120,6 +142,8 @@ class BagRecorder:
     #: Recorder calls that may wait for the writer thread (about 4 a point): a full queue
     #: holds the run until the writer caught up.
     QUEUE_BOUND = 64
+    #: Longest time (s) the writer waits for the next arrival before it writes what it holds.
+    HOLD_LIMIT = 1.0
 
     def __init__(self, topics: BagTopics | None = None,
                  clock: Callable[[], int] = time.time_ns) -> None:
@@ -224,7 +248,7 @@ class BagRecorder:
                                                         typestore=self._store)
                        for key, msgtype in TYPES.items()}
         self._flush()   # the schemas and channels first: a bag cut anywhere names its topics
-        self._thread = _WriterThread(self.QUEUE_BOUND)
+        self._thread = _WriterThread(self.QUEUE_BOUND, self.HOLD_LIMIT)
         return self.path
 
     def sweep_meta(self, meta: Mapping[str, Any]) -> None:
@@ -233,6 +257,7 @@ class BagRecorder:
 
     def command(self, joints: np.ndarray | None, pose: np.ndarray | None) -> None:
         stamp = self._tick()
+        self._hold()
         if joints is not None:
             self._put(self._write_command, stamp, np.array(joints, dtype=np.float64), None)
         elif pose is not None:
@@ -241,13 +266,28 @@ class BagRecorder:
     def arrival(self, q: np.ndarray) -> None:
         stamp = self._tick()
         self._put(self._write_arrival, stamp, np.array(q, dtype=np.float64))
+        self._free()
 
     def samples(self, reading: Reading) -> None:
         n = len(reading.stamps)
         first = self._tick()
         self._last = first + max(n - 1, 0)   # one log time per sample, in order
+        self._hold()
         self._put(self._write_samples, first, np.array(reading.samples, dtype=float),
                   np.array(reading.stamps))
+
+    # the writer works while the run waits for the sensor's dwell at a point, not while it
+    # waits for the robot's arrival: there the writer's thread would hold the GIL the node's
+    # feed needs to take the joint state of the arrival (on the 2-core machine the bag cost
+    # 0.4-0.9 ms a point, most of it between command and arrival). So the writer holds what it
+    # is given from a point's samples or a command until the next arrival, at most HOLD_LIMIT
+    def _hold(self) -> None:
+        if self._thread is not None:
+            self._thread.hold()
+
+    def _free(self) -> None:
+        if self._thread is not None:
+            self._thread.free()
 
     def diagnostics(self, status: DiagStatus | None) -> None:
         if status is not None:
@@ -259,6 +299,7 @@ class BagRecorder:
     def result(self, result: Mapping[str, Any]) -> None:
         text = json.dumps(persist.to_jsonable(result), allow_nan=False)
         self._put(self._write_text, 'result', text, self._tick())
+        self._free()
 
     def sync(self) -> None:
         """Wait until every message taken so far is written and handed to the OS (what a
