@@ -289,9 +289,17 @@ def test_progress_total_is_one_count_and_the_first_eta_counts_the_dwell_of_every
     assert eta < 60.0
 
 
-def test_the_procedure_module_imports_without_rclpy(tmp_path):
+def _prints_ok(code: str) -> None:
+    """Run ``code`` in a fresh interpreter; it must print ok and exit 0."""
     import subprocess
     import sys
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0 and out.stdout.strip() == 'ok', out.stderr
+
+
+
+def test_the_procedure_module_imports_without_rclpy(tmp_path):
     code = ('import sys\n'
             'class Block:\n'
             '    def find_spec(self, name, *a):\n'
@@ -302,17 +310,13 @@ def test_the_procedure_module_imports_without_rclpy(tmp_path):
             'import fivebar_calibration.procedure, fivebar_calibration.run_record\n'
             'import fivebar_calibration.identification\n'
             'print("ok")\n')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=60)
-    assert out.returncode == 0 and out.stdout.strip() == 'ok', out.stderr
+    _prints_ok(code)
 
 
 def test_the_registries_load_without_the_fit_and_every_lazy_name_resolves():
     """A calibration node's start-up (settings, run_record and the report import the
     registries) does not load scipy.optimize / scipy.stats; each name of the facade resolves on
     first use."""
-    import subprocess
-    import sys
     code = ('import sys\n'
             'import fivebar_calibration.settings, fivebar_calibration.run_record\n'
             'assert "scipy.optimize" not in sys.modules and "scipy.stats" not in sys.modules\n'
@@ -323,9 +327,7 @@ def test_the_registries_load_without_the_fit_and_every_lazy_name_resolves():
             'missing = [n for n in ident.__all__ if getattr(ident, n, None) is None]\n'
             'assert not missing, missing\n'
             'print("ok")\n')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=60)
-    assert out.returncode == 0 and out.stdout.strip() == 'ok', out.stderr
+    _prints_ok(code)
 
 
 def test_runs_back_to_back_on_one_rig_after_cancel_and_failure(tmp_path):

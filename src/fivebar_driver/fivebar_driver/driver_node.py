@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -350,24 +350,23 @@ class DriverNode(Node):
             self.publish_status()
 
     def _on_joint_command(self, msg: JointState) -> None:
-        try:
-            q = conversions.joint_positions(msg)
-        except ValueError as exc:
-            self.record_command(names.JOINT_COMMAND, str(exc), next_cycle=True)
-            return
-        reason = self.controller.move_joints(q)
-        self.record_command(names.JOINT_COMMAND, reason, f' to ({q[0]:.6f}, {q[1]:.6f}) rad',
-                            next_cycle=True)
+        self._take_command(names.JOINT_COMMAND, lambda: conversions.joint_positions(msg),
+                           self.controller.move_joints, 'rad')
 
     def _on_target_pose(self, msg: PoseStamped) -> None:
+        self._take_command(names.TARGET_POSE, lambda: conversions.pose_xy(msg, names.BASE_FRAME),
+                           self.controller.move_pose, 'm')
+
+    def _take_command(self, what: str, parse: Callable[[], np.ndarray],
+                      move: Callable[[np.ndarray], str | None], unit: str) -> None:
+        """A topic command: its target read from the message, then the move asked for."""
         try:
-            xy = conversions.pose_xy(msg, names.BASE_FRAME)
+            target = parse()
         except ValueError as exc:
-            self.record_command(names.TARGET_POSE, str(exc), next_cycle=True)
+            self.record_command(what, str(exc), next_cycle=True)
             return
-        reason = self.controller.move_pose(xy)
-        self.record_command(names.TARGET_POSE, reason, f' to ({xy[0]:.6f}, {xy[1]:.6f}) m',
-                            next_cycle=True)
+        self.record_command(what, move(target),
+                            f' to ({target[0]:.6f}, {target[1]:.6f}) {unit}', next_cycle=True)
 
     async def _on_home(self, request: Trigger.Request,
                        response: Trigger.Response) -> Trigger.Response:
