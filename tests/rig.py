@@ -261,10 +261,12 @@ class SoakResult:
     failures: list            # messages of the runs that failed
     rss: dict                 # node -> [VmRSS KiB after run 1, 2, ...]
     seconds: list             # wall time per run
+    base: int = 2             # the growth counts from the RSS after this run (1-based)
 
     def growth(self) -> dict:
-        """node -> relative RSS growth from the 2nd run to the last."""
-        return {n: (v[-1] - v[1]) / v[1] for n, v in self.rss.items() if len(v) >= 2}
+        """node -> relative RSS growth from the ``base``-th run to the last."""
+        b = self.base - 1
+        return {n: (v[-1] - v[b]) / v[b] for n, v in self.rss.items() if len(v) > b}
 
     def worst(self) -> tuple[str, float]:
         g = self.growth()
@@ -273,17 +275,19 @@ class SoakResult:
 
     def summary(self) -> str:
         g = self.growth()
-        per = ', '.join(f'{n} {self.rss[n][1] / 1024:.1f} -> {self.rss[n][-1] / 1024:.1f} MiB '
+        b = self.base - 1
+        per = ', '.join(f'{n} {self.rss[n][b] / 1024:.1f} -> {self.rss[n][-1] / 1024:.1f} MiB '
                         f'({100 * g[n]:+.1f} %)' for n in self.rss)
         return (f'{self.runs} calibrations, {len(self.failures)} failed, '
-                f'{sum(self.seconds) / max(len(self.seconds), 1):.1f} s per run; RSS run 2 -> '
-                f'{self.runs}: {per}')
+                f'{sum(self.seconds) / max(len(self.seconds), 1):.1f} s per run; RSS run '
+                f'{self.base} -> {self.runs}: {per}')
 
 
-def soak(cal: Calibration, procs: dict, runs: int, log=None) -> SoakResult:
-    """``runs`` calibrations back to back on one rig; VmRSS of each process after each run."""
+def soak(cal: Calibration, procs: dict, runs: int, log=None, base: int = 2) -> SoakResult:
+    """``runs`` calibrations back to back on one rig; VmRSS of each process after each run;
+    the growth counts from the ``base``-th run."""
     import time
-    out = SoakResult(runs, [], {n: [] for n in procs}, [])
+    out = SoakResult(runs, [], {n: [] for n in procs}, [], base)
     for k in range(runs):
         t0 = time.monotonic()
         result = cal.calibrate(timeout=300.0)
