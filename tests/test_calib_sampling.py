@@ -89,3 +89,27 @@ def test_a_windows_reading_keeps_its_raw_samples_and_their_exact_stamps():
     again = sampling.average(r.samples, 4)         # what identify does with a run's bag
     assert np.array_equal(again.mean, r.mean) and np.array_equal(again.std, r.std)
     assert r.nonfinite == 1 and again.nonfinite == 1
+
+
+def test_median_rows_gives_numpys_median_exactly():
+    # the window's medians come from a sort, for speed; a reading must not change by it
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 3, 4, 5, 6, 10, 11, 50):
+        for scale in (1e-9, 1e-6, 1.0):
+            x = rng.normal(0.0, scale, (n, 2))
+            x[rng.integers(n)] = x[0]   # ties too
+            assert np.array_equal(sampling.median_rows(x), np.median(x, axis=0)), (n, scale)
+
+
+def test_a_window_averages_its_samples_once_and_again_after_a_new_one():
+    w = sampling.SampleWindow(start=0.0, count=3)
+    for k, x in enumerate((0.001, 0.002, 0.003)):
+        w.offer(1.0 + k, (x, -x))
+    assert w.done()
+    first = w.reading()
+    assert np.allclose(first.mean, [0.002, -0.002]) and first.n == 3
+    w.offer(4.0, (0.006, -0.006))
+    again = w.reading()
+    assert again.n == 4 and np.allclose(again.mean, [0.003, -0.003])
+    assert len(again.samples) == 4 and list(again.stamps) == [1_000_000_000, 2_000_000_000,
+                                                             3_000_000_000, 4_000_000_000]

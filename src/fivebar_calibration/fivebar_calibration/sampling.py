@@ -120,7 +120,7 @@ class SampleWindow:
     raw: list = field(default_factory=list)
     stamps: list = field(default_factory=list)
     early: int = 0
-    _averaged: tuple | None = field(default=None, repr=False, compare=False)
+    _averaged: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.count < 1:
