@@ -159,18 +159,12 @@ class SampleWindow:
         return np.array(self.raw, dtype=float).reshape(-1, 2)
 
     def _average(self, raw: np.ndarray) -> Reading:
-        # the average of the samples so far, kept until the next one: ``done`` then
-        # ``reading`` of the same samples average them once
+        # a complete window's average, kept until the next sample: ``done`` then ``reading``
+        # of the same samples average them once (a refusal is not kept: it is the rare case)
         if self._averaged is not None and self._averaged[0] == len(raw):
-            result = self._averaged[1]
-        else:
-            try:
-                result = average(raw, self.count, self.mad_k, self.max_abs, self.min_scale)
-            except SamplingError as exc:
-                result = str(exc)
-            self._averaged = (len(raw), result)
-        if isinstance(result, str):
-            raise SamplingError(result)
+            return self._averaged[1]
+        result = average(raw, self.count, self.mad_k, self.max_abs, self.min_scale)
+        self._averaged = (len(raw), result)
         return result
 
     def reading(self) -> Reading:
