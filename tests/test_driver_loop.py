@@ -12,7 +12,7 @@ def _homed(node, limit: int = 1000) -> None:
     assert node.controller.start_homing() is None
     for _ in range(limit):
         node._tick()
-        if node.controller.state == 'idle':
+        if node.controller.state == names.STATE_IDLE:
             return
     raise AssertionError(f'not homed after {limit} cycles: {node.controller.state}')
 
@@ -40,7 +40,7 @@ def test_a_cycle_is_stamped_when_it_began_not_after_its_work(make_driver):
     node._on_joint_command(conversions.joint_state(node.get_clock().now().to_msg(), target))
     for _ in range(3):   # the move's cycle, then cycles at rest
         node._tick()
-    assert node.controller.state == 'idle'
+    assert node.controller.state == names.STATE_IDLE
     assert len(sent['joints']) == len(began) == 3
     for stamp, work in zip(sent['joints'], began, strict=True):
         assert stamp <= work, 'a cycle stamped after its work had begun'

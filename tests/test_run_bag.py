@@ -379,22 +379,32 @@ def test_the_writer_holds_a_points_samples_until_the_next_arrival(tmp_path):
     rec.close()
 
 
-def test_a_held_writer_writes_after_its_limit_and_never_blocks_the_run(tmp_path):
+def test_a_held_writer_writes_after_its_limit(tmp_path):
     class Recorder(BagRecorder):
         HOLD_LIMIT = 0.05
+
+    rec = Recorder()
+    rec.open(tmp_path)
+    done = threading.Event()
+    rec.samples(_reading())     # held, and no arrival follows (the sweep ended)
+    rec._put(done.set)
+    assert done.wait(10.0), 'a held writer never wrote what it held'
+    rec.close()
+
+
+def test_a_held_writer_is_freed_by_a_half_taken_queue_and_never_blocks_the_run(tmp_path):
+    class Recorder(BagRecorder):
+        HOLD_LIMIT = 60.0   # only the queue can free it within the test
         QUEUE_BOUND = 8
 
     rec = Recorder()
     rec.open(tmp_path)
     writer = rec._thread
     assert writer is not None
-    done = threading.Event()
-    rec.samples(_reading())     # held, and no arrival follows (the sweep ended)
-    rec._put(done.set)
-    assert done.wait(10.0), 'a held writer never wrote what it held'
-    # a queue half taken frees the writer: the run never waits for a hold
-    rec.samples(_reading())
-    for _ in range(Recorder.QUEUE_BOUND // 2):
-        rec._put(lambda: None)
+    rec.samples(_reading())     # held; the writer may already have taken this job
+    assert not writer._free.is_set()
+    for _ in range(Recorder.QUEUE_BOUND // 2 + 1):
+        rec._put(lambda: None)  # half the queue is taken, whatever the writer took
     assert writer._free.is_set()
+    rec.sync()
     rec.close()
