@@ -31,7 +31,7 @@ import time
 
 from bench_table3 import calibrate
 
-from fivebar_driver.profiles import SimProfile, load_profile
+from fivebar_driver.sim.profiles import SimProfile, load_profile
 
 MM = 1e3
 #: The interferometer node's default noise per axis and sample (config/interferometer.yaml), m.

@@ -8,10 +8,11 @@ Driver, interferometer and calibration node run as separate processes (bench/cal
 1. real: a 64-point sweep (8 x 8, +-25 mm, paper_experiment truth) at time_scale 1. Target: the
    sweep's wall time <= 1.05 x its physical budget. Budget = sum over the 64 legs (home -> first
    point -> ... -> last point) of the move time of the driver's synchronised trapezoid
-   (fivebar_driver.trajectory, its max_velocity / max_acceleration) + settle_time + the sampling
-   dwell samples_per_point / rate (the interferometer's sample rate), plus the sensor_latency the
-   node waits per point (0 here). Wall time: from the first joint_command to the last CSV row
-   (the node's timing.sweep_s); homing, identification and writing the report are not in it.
+   (fivebar_driver.control.trajectory, its max_velocity / max_acceleration) + settle_time +
+   the sampling dwell samples_per_point / rate (the interferometer's sample rate), plus the
+   sensor_latency the node waits per point (0 here). Wall time: from the first joint_command to the
+   last CSV row (the node's timing.sweep_s); homing, identification and writing the report are not
+   in it.
 2. instant: the same sweep with instant moves (time_scale 1000: a move lasts one control
    cycle), settle_time 0, sensor_latency 0, 5 samples at 1 kHz. Target: orchestration overhead
    = (sweep wall time - budget) / 64 <= 10 ms per point, where the budget now is the scaled
@@ -26,7 +27,7 @@ import sys
 import numpy as np
 from calib_rig import rig
 
-from fivebar_driver.trajectory import Trapezoid
+from fivebar_driver.control.trajectory import Trapezoid
 
 VMAX, AMAX = 2.0, 20.0            # config/driver.yaml
 GRID, HALF = 8, 0.025
@@ -35,7 +36,7 @@ LATENCY = 0.005                   # s: sensor_latency (see the module docstring)
 
 def budget(result: dict, settle_wall: float, dwell: float, time_scale: float) -> dict:
     """Physical budget (s, wall) of the sweep from the recorded increments (exact arrivals)."""
-    from fivebar_calibration.sweep_csv import read_sweep
+    from fivebar_calibration.formats.sweep_csv import read_sweep
     sweep = read_sweep(result['files']['sweep_csv'])
     home = np.array(result['previous']['home_position'])
     path = np.vstack([home, home + sweep.dq])

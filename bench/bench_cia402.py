@@ -41,7 +41,7 @@ from rosutil import NodeProcess, RosHarness, allocate_domain, ros_env  # noqa: E
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from fivebar_interfaces_py import conversions, names, qos  # noqa: E402
+from fivebar_interfaces_py.contract import conversions, names, qos  # noqa: E402
 
 DRIVER = f'/{names.DRIVER_NODE}'
 BACKENDS = {'sim': {}, 'cia402': {'backend': 'cia402', 'can_interface': 'virtual',

@@ -44,8 +44,14 @@ import numpy as np
 
 from fivebar_calibration.identification import identify, kfold, position_errors, select_poses
 from fivebar_calibration.identification import model_fit as mf
-from fivebar_calibration.study import crb, paper_grid, paper_truth, simulate_sweep, truth_vector
-from fivebar_interfaces_py import kinematics as kin
+from fivebar_calibration.identification.study import (
+    crb,
+    paper_grid,
+    paper_truth,
+    simulate_sweep,
+    truth_vector,
+)
+from fivebar_interfaces_py.model import kinematics as kin
 
 MODES = ('displacement', 'absolute')
 # (sigma, with dL, param_set) where the fitted model is the true one

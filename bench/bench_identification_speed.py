@@ -38,10 +38,10 @@ from scipy.optimize import least_squares
 
 from fivebar_calibration.identification import build_problem, identify
 from fivebar_calibration.identification import model_fit as mf
-from fivebar_calibration.identification import regression as reg
-from fivebar_calibration.identification.statistics import covariance
-from fivebar_calibration.study import paper_truth, simulate_sweep
-from fivebar_interfaces_py import kinematics as kin
+from fivebar_calibration.identification.analysis.statistics import covariance
+from fivebar_calibration.identification.solvers import regression as reg
+from fivebar_calibration.identification.study import paper_truth, simulate_sweep
+from fivebar_interfaces_py.model import kinematics as kin
 
 
 def data(n: int, seed: int = 0):

@@ -64,17 +64,17 @@ from typing import Protocol
 import numpy as np
 from scipy import stats
 
-from fivebar_calibration import settings as cfg
+from fivebar_calibration.formats.sweep_csv import Sweep
 from fivebar_calibration.identification import identify
-from fivebar_calibration.identification import prediction as pr
-from fivebar_calibration.study import simulate_sweep
-from fivebar_calibration.sweep_csv import Sweep
-from fivebar_driver import params as driver_params
-from fivebar_driver.controller import MOVING
-from fivebar_driver.plant_errors import Unmodelled
-from fivebar_driver.profiles import ProfileError, SimProfile, load_profile
-from fivebar_interfaces_py import kinematics as kin
-from fivebar_interfaces_py import names
+from fivebar_calibration.identification.analysis import prediction as pr
+from fivebar_calibration.identification.study import simulate_sweep
+from fivebar_calibration.run import settings as cfg
+from fivebar_driver.control import params as driver_params
+from fivebar_driver.control.controller import MOVING
+from fivebar_driver.sim.plant_errors import Unmodelled
+from fivebar_driver.sim.profiles import ProfileError, SimProfile, load_profile
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model import kinematics as kin
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # sim_rig, beside this file
 
@@ -153,7 +153,7 @@ class RigSimulator:
     def sweep(self, targets: np.ndarray, rng: np.random.Generator) -> Sweep:
         from sim_rig import SimRig, run_procedure
 
-        from fivebar_calibration.sweep_csv import read_sweep
+        from fivebar_calibration.formats.sweep_csv import read_sweep
         rig = SimRig(self.profile, sigma=self.sigma, seed=int(rng.integers(2 ** 31)),
                      mode=self.mode)
         points = tuple(float(v) for v in np.asarray(targets, dtype=float).ravel())
@@ -391,7 +391,7 @@ def report(fig: dict, title: str, seconds: float, inside_model: bool = True) -> 
 def write_map(path: str, sim: Simulator, targets: np.ndarray, rng: np.random.Generator,
               param_set: str, method: str) -> None:
     """The accuracy map of one calibration (the node's PNG) and its figures in µm."""
-    from fivebar_calibration import plots
+    from fivebar_calibration.output import plots
     sweep = sim.sweep(targets, rng)
     rep = identify(sweep, method=method, param_set=param_set)
     lower, upper = default_joint_limits()

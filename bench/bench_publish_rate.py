@@ -38,7 +38,7 @@ from rosutil import NodeProcess, allocate_domain, ros_env  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from fivebar_interfaces_py import conversions, names, qos  # noqa: E402
+from fivebar_interfaces_py.contract import conversions, names, qos  # noqa: E402
 
 POSES = ([0.75, 2.30], [0.95, 2.10])  # believed joint angles (rad) the driver shuttles between
 DRIVER = f'/{names.DRIVER_NODE}'

@@ -26,7 +26,7 @@ import yaml
 from bench_calibration_timing import AMAX, GRID, HALF, VMAX
 from calib_rig import rig
 
-from fivebar_interfaces_py import names
+from fivebar_interfaces_py.contract import names
 
 TIME_SCALE, RATE, SAMPLES, SETTLE = 10.0, 500.0, 50, 0.2
 TARGET = 1.05

@@ -31,9 +31,9 @@ import time
 
 from sim_rig import SimRig, run_procedure
 
-from fivebar_calibration import settings as cfg
-from fivebar_driver import plant_errors
-from fivebar_driver.profiles import SimProfile, load_profile
+from fivebar_calibration.run import settings as cfg
+from fivebar_driver.sim import plant_errors
+from fivebar_driver.sim.profiles import SimProfile, load_profile
 
 MM = 1e3
 #: REFERENCE.md Table III: (home rad, mean mm, max mm, variance mm^2).

@@ -18,7 +18,8 @@ sys.path.insert(0, str(ROOT / 'tests'))
 from std_msgs.msg import String  # noqa: E402, I001
 from std_srvs.srv import Trigger  # noqa: E402
 
-from fivebar_interfaces_py import names, qos  # noqa: E402
+from fivebar_interfaces_py.contract import names  # noqa: E402
+from fivebar_interfaces_py.contract import qos  # noqa: E402
 from rig import result_of  # noqa: E402
 from rosutil import NodeProcess, RosHarness, allocate_domain, ros_env  # noqa: E402
 

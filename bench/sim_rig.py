@@ -25,15 +25,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'tests'))
 
 from fake_rig import FakeRig  # noqa: E402
 
-from fivebar_calibration import rig_port as port  # noqa: E402
-from fivebar_calibration import rig_rules as rules  # noqa: E402
-from fivebar_calibration import sampling  # noqa: E402
-from fivebar_driver.backend import BackendConfig  # noqa: E402
-from fivebar_driver.controller import HOMING, MOVING, Controller, Limits  # noqa: E402
-from fivebar_driver.interferometer_model import InterferometerConfig, InterferometerModel  # noqa: E402
-from fivebar_driver.profiles import SimProfile  # noqa: E402
-from fivebar_driver.sim_motors import SimulatedMotorBackend  # noqa: E402
-from fivebar_interfaces_py import kinematics  # noqa: E402
+from fivebar_calibration.rig import ports as port  # noqa: E402
+from fivebar_calibration.rig import rules  # noqa: E402
+from fivebar_calibration.sweep import sampling  # noqa: E402
+from fivebar_driver.control.controller import HOMING, MOVING, Controller, Limits  # noqa: E402
+from fivebar_driver.hardware.backend import BackendConfig  # noqa: E402
+from fivebar_driver.sim.interferometer import InterferometerConfig, InterferometerModel  # noqa: E402
+from fivebar_driver.sim.motors import SimulatedMotorBackend  # noqa: E402
+from fivebar_driver.sim.profiles import SimProfile  # noqa: E402
+from fivebar_interfaces_py.model import kinematics  # noqa: E402
 
 #: Longest simulated time (s) one move or one homing may take before the rig gives up.
 MOVE_LIMIT = 60.0
@@ -181,9 +181,9 @@ __all__ = ['SimRig']
 
 def run_procedure(rig: SimRig, settings, node: str) -> tuple:
     """One calibration run of the real procedure on ``rig`` with ``settings``
-    (fivebar_calibration.settings.Settings), quiet: (run, its final result)."""
-    from fivebar_calibration import persist
-    from fivebar_calibration.procedure import Procedure, Run
+    (fivebar_calibration.run.settings.Settings), quiet: (run, its final result)."""
+    from fivebar_calibration.output import persist
+    from fivebar_calibration.run.procedure import Procedure, Run
     run = Run(settings, persist.utc_stamp(), persist.iso_now())
     Procedure(rig, run, node=node, progress=lambda *a: None,
               log=lambda level, text: None).run_all()

@@ -70,8 +70,8 @@ def make_driver(ros_domain):
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
-    from fivebar_driver.driver_node import DriverNode
-    from fivebar_interfaces_py import names
+    from fivebar_driver.nodes.driver import DriverNode
+    from fivebar_interfaces_py.contract import names
     made = []
 
     def make(**overrides):

@@ -9,15 +9,15 @@ of a state), and may raise what the real adapter would raise or change the rig (
 write the driver's parameters as another client would, lag the sensor).
 
 Homing follows ``FakeHoming`` (the driver's own encoder and switch model,
-``fivebar_driver.motor``): per motor a switch some distance before the true home index, with
-trigger noise and a drift per homing; a switch that drifts across an index lands homing on the
+``fivebar_driver.control.motor``): per motor a switch some distance before the true home index,
+with trigger noise and a drift per homing; a switch that drifts across an index lands homing on the
 neighbouring index, and the true joint angles at home move by that index period. Like the
-driver (``fivebar_driver.index_slip``, policy ``correct``) the fake compares each homing's
+driver (``fivebar_driver.control.index_slip``, policy ``correct``) the fake compares each homing's
 switch-to-index with its record ``calibration_switch_to_index`` and shifts its believed home by
 the whole periods it slipped. Adoption with ``calibration_lease`` > 0 is pending until
 ``confirm_calibration``; ``expire_lease()`` is the driver's lease running out (the values
 before the adoption come back). A geometry write without ``calibration_id`` makes it 'manual'
-and clears the record, as the driver does (``fivebar_driver.calibration_record``).
+and clears the record, as the driver does (``fivebar_driver.control.calibration_record``).
 """
 
 from __future__ import annotations
@@ -30,13 +30,14 @@ from typing import Any
 
 import numpy as np
 
-from fivebar_calibration import rig_port as port
-from fivebar_calibration import rig_rules as rules
-from fivebar_calibration import sampling
-from fivebar_driver import calibration_record, index_slip
-from fivebar_driver.motor import EncoderSpec, HomeSwitch, homing_index, with_index_at
-from fivebar_interfaces_py import kinematics, measurement, names
-from fivebar_interfaces_py.kinematics import FiveBarParams
+from fivebar_calibration.rig import ports as port
+from fivebar_calibration.rig import rules
+from fivebar_calibration.sweep import sampling
+from fivebar_driver.control import calibration_record, index_slip
+from fivebar_driver.control.motor import EncoderSpec, HomeSwitch, homing_index, with_index_at
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model import kinematics, measurement
+from fivebar_interfaces_py.model.kinematics import FiveBarParams
 
 PAPER_EXPERIMENT = FiveBarParams.from_lengths([0.734212, 2.420469],
                                               [0.024889896, 0.069854834, 0.099864719])

@@ -8,9 +8,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from fivebar_calibration.study import paper_grid, paper_truth, simulate_sweep  # noqa: F401
-from fivebar_calibration.sweep_csv import Sweep
-from fivebar_interfaces_py import kinematics as kin
+from fivebar_calibration.formats.sweep_csv import Sweep
+from fivebar_calibration.identification.study import paper_grid, paper_truth, simulate_sweep  # noqa: F401
+from fivebar_interfaces_py.model import kinematics as kin
 
 #: A robot outside the paper's model: four different links (m), used with a rotated frame.
 FOUR_LINKS = kin.FiveBarParams(np.radians(40.0), np.radians(140.0), 0.02502, 0.07012, 0.06991,

@@ -28,7 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from fivebar_interfaces_py import conversions, names, qos
+from fivebar_interfaces_py.contract import conversions, names, qos
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from fivebar_driver import params
+from fivebar_driver.control import params
 
 EXECUTABLES = {
     'fivebar_interfaces_py': (),

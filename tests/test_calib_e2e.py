@@ -24,7 +24,7 @@ from rig import (
 )
 from rosutil import executable, ros_env
 
-from fivebar_interfaces_py import conversions, names
+from fivebar_interfaces_py.contract import conversions, names
 
 pytestmark = pytest.mark.ros
 
@@ -72,7 +72,7 @@ def test_good_path_adopts_near_truth_values_writes_files_and_refuses_a_second_st
     files = result['files']
     assert Path(files['calibration_yaml']) == out / 'calibration.yaml'
     assert Path(files['history_copy']).parent == out / 'history'
-    from fivebar_calibration.sweep_csv import read_sweep
+    from fivebar_calibration.formats.sweep_csv import read_sweep
     sweep_file = read_sweep(files['sweep_csv'])
     assert sweep_file.n_points == 16 and sweep_file.mode == 'displacement'
     assert np.all(sweep_file.n_samples >= 10)
@@ -82,8 +82,8 @@ def test_good_path_adopts_near_truth_values_writes_files_and_refuses_a_second_st
     assert report['provenance']['config_hash'] and report['provenance']['git_commit']
     # the run's bag holds the sweep of its CSV, to the bit (RosRig's raw samples and stamps);
     # the exports lie beside calibration.yaml
-    from fivebar_calibration import exports
-    from fivebar_calibration.bag_read import read_bag
+    from fivebar_calibration.formats.bag_read import read_bag
+    from fivebar_calibration.output import exports
     from_bag = read_bag(files['bag'])
     assert np.array_equal(from_bag.meas, sweep_file.meas)
     assert np.array_equal(from_bag.dq, sweep_file.dq)

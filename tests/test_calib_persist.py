@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fivebar_calibration import persist
+from fivebar_calibration.output import persist
 
 
 def test_default_output_dir_follows_ros_home_and_namespace(tmp_path):
@@ -34,7 +34,7 @@ def test_atomic_write_replaces_whole_and_leaves_no_temp_file(tmp_path):
 
 WRITER = r'''
 import sys
-from fivebar_calibration import persist
+from fivebar_calibration.output import persist
 path = sys.argv[1]
 big = 'x' * 200000
 i = 0
@@ -76,7 +76,7 @@ def test_calibration_yaml_is_a_params_file_the_driver_loads(tmp_path):
     path = tmp_path / 'c.yaml'
     persist.atomic_write(path, text)
     assert persist.load_calibration_yaml(path, '/fivebar_driver')['home_position'] == [0.73, 2.42]
-    params_mod = pytest.importorskip('fivebar_driver.params')
+    params_mod = pytest.importorskip('fivebar_driver.control.params')
     found = params_mod.load_calibration_file(
         str(path), params_mod.section_names('fivebar_driver', '/'), params_mod.GeometryBounds(),
         {'home_position': [0.785, 2.356], 'link_lengths': [0.025, 0.07, 0.1],

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import yaml
 
-from fivebar_calibration import settings as cfg
-from fivebar_calibration import sweep_plan as sp
-from fivebar_interfaces_py import kinematics as kin
-from fivebar_interfaces_py import names
+from fivebar_calibration.run import settings as cfg
+from fivebar_calibration.sweep import plan as sp
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model import kinematics as kin
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'src' / 'fivebar_calibration' / 'config' / 'calibration.yaml'
@@ -106,7 +106,7 @@ def test_optimal_plan_needs_and_uses_a_selector():
 
 
 def test_move_time_matches_the_drivers_trapezoid():
-    trajectory = pytest.importorskip('fivebar_driver.trajectory')
+    trajectory = pytest.importorskip('fivebar_driver.control.trajectory')
     for d in (0.001, 0.05, 0.2, 1.0, 3.0):
         t = trajectory.Trapezoid(np.zeros(2), np.array([d, -0.5 * d]), 2.0, 20.0)
         assert sp.move_time(d, 2.0, 20.0) == pytest.approx(t.duration, rel=1e-12)
@@ -152,7 +152,7 @@ def test_settings_snapshot_and_plan_spec():
 
 
 def test_optimal_plan_with_the_identification_librarys_pose_selection():
-    from fivebar_calibration.procedure import _optimal_selector
+    from fivebar_calibration.run.procedure import _optimal_selector
     select = _optimal_selector(cfg.Settings(mode='displacement', param_set='home+lengths'))
     plan = sp.make_plan(sp.PlanSpec(kind='optimal', grid_size=8, optimal_count=16),
                         select_optimal=select)

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from ident_helpers import paper_truth, sweep
 
-from fivebar_calibration import plots, report
 from fivebar_calibration.identification import reading_residuals
-from fivebar_interfaces_py import kinematics as kin
-from fivebar_interfaces_py import measurement
+from fivebar_calibration.output import plots, report
+from fivebar_interfaces_py.model import kinematics as kin
+from fivebar_interfaces_py.model import measurement
 
 TRUE = kin.FiveBarParams.from_lengths((0.734212, 2.420469), (0.024889896, 0.069854834,
                                                              0.099864719))

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fivebar_calibration import sampling
+from fivebar_calibration.sweep import sampling
 
 
 def test_average_rejects_nonfinite_implausible_and_outliers():

@@ -25,7 +25,8 @@ from rig import NOMINAL_HOME, RIG_RATE, RIG_TIME_SCALE, Calibration, driver_args
 from std_srvs.srv import Trigger
 from test_driver_ros import Rig, pose_msg
 
-from fivebar_interfaces_py import conversions, kinematics, names
+from fivebar_interfaces_py.contract import conversions, names
+from fivebar_interfaces_py.model import kinematics
 
 pytestmark = pytest.mark.ros
 

@@ -15,14 +15,17 @@ import numpy as np
 import pytest
 from rosutil import wait_until
 
-from fivebar_driver import cia402, hardware, params
-from fivebar_driver import cia402_protocol as p402
-from fivebar_driver.backend import BackendConfig, BackendError, MotorBackend, MotorCommand
-from fivebar_driver.controller import IDLE, UNHOMED, Controller, Limits
-from fivebar_driver.profiles import load_profile
-from fivebar_driver.sim_cia402 import SimulatedCia402Rig
-from fivebar_driver.sim_motors import SimulatedMotorBackend
-from fivebar_interfaces_py import kinematics, names
+from fivebar_driver.control import params
+from fivebar_driver.control.controller import IDLE, UNHOMED, Controller, Limits
+from fivebar_driver.hardware.backend import BackendConfig, BackendError, MotorBackend, MotorCommand
+from fivebar_driver.hardware.cia402 import backend as cia402
+from fivebar_driver.hardware.cia402 import protocol as p402
+from fivebar_driver.nodes import backends as hardware
+from fivebar_driver.sim.cia402_drive import SimulatedCia402Rig
+from fivebar_driver.sim.motors import SimulatedMotorBackend
+from fivebar_driver.sim.profiles import load_profile
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model import kinematics
 
 EDS = cia402.find_eds('')
 PROFILE = load_profile('paper_experiment')

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from rig import TRUTH, Calibration, start_rig
 
-from fivebar_interfaces_py import names
+from fivebar_interfaces_py.contract import names
 
 pytestmark = pytest.mark.ros
 

@@ -20,9 +20,9 @@ from rosutil import wait_until
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fivebar_driver.driver_node import DriverNode
-from fivebar_driver.node_common import spin_once_locked
-from fivebar_interfaces_py import conversions, names, qos
+from fivebar_driver.nodes.common import spin_once_locked
+from fivebar_driver.nodes.driver import DriverNode
+from fivebar_interfaces_py.contract import conversions, names, qos
 
 DRIVER = f'/{names.DRIVER_NODE}'
 

@@ -17,10 +17,10 @@ from rosutil import wait_until
 from test_cia402_bus import PROFILE, STEP, Bus, one_line
 from test_cia402_driver import DRIVER, InProcess
 
-from fivebar_calibration import exports
-from fivebar_driver import cia402_protocol as p402
-from fivebar_driver.backend import BackendError
-from fivebar_interfaces_py import names
+from fivebar_calibration.output import exports
+from fivebar_driver.hardware.backend import BackendError
+from fivebar_driver.hardware.cia402 import protocol as p402
+from fivebar_interfaces_py.contract import names
 
 CPR = 2 ** 22
 #: a calibrated home: the profile's true one (where the index the homing finds is mounted)

@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fivebar_driver import cia402_protocol as p402
-from fivebar_driver import motor
-from fivebar_driver.sim_cia402 import DriveHoming
+from fivebar_driver.control import motor
+from fivebar_driver.hardware.cia402 import protocol as p402
+from fivebar_driver.sim.cia402_drive import DriveHoming
 
 S = p402.State
 

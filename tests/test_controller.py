@@ -3,12 +3,13 @@
 import numpy as np
 import pytest
 
-from fivebar_driver import hardware, params
-from fivebar_driver.backend import BackendConfig, MotorBackend, MotorState
-from fivebar_driver.controller import HOMING, IDLE, MOVING, UNHOMED, Controller, Limits
-from fivebar_driver.profiles import load_profile
-from fivebar_driver.sim_motors import SimulatedMotorBackend
-from fivebar_interfaces_py import kinematics as k
+from fivebar_driver.control import params
+from fivebar_driver.control.controller import HOMING, IDLE, MOVING, UNHOMED, Controller, Limits
+from fivebar_driver.hardware.backend import BackendConfig, MotorBackend, MotorState
+from fivebar_driver.nodes import backends as hardware
+from fivebar_driver.sim.motors import SimulatedMotorBackend
+from fivebar_driver.sim.profiles import load_profile
+from fivebar_interfaces_py.model import kinematics as k
 
 SPACING = 2 * np.pi / 64
 

@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from fivebar_driver import calibration_record, params
-from fivebar_interfaces_py import names
+from fivebar_driver.control import calibration_record, params
+from fivebar_interfaces_py.contract import names
 
 SECTIONS = params.section_names('fivebar_driver')
 B = params.GeometryBounds()

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fivebar_interfaces_py import conversions, names
+from fivebar_interfaces_py.contract import conversions, names
 
 
 def _homed(node, limit: int = 1000) -> None:

@@ -23,7 +23,8 @@ from rig import RigView
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fivebar_interfaces_py import conversions, measurement, names, qos
+from fivebar_interfaces_py.contract import conversions, names, qos
+from fivebar_interfaces_py.model import measurement
 
 pytestmark = pytest.mark.ros
 

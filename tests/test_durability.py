@@ -28,14 +28,14 @@ DRIVER = '/fivebar_driver'
 
 def version_text(i: int, pad: int = PAD) -> str:
     """The calibration.yaml of version i, as the calibration node writes one."""
-    from fivebar_calibration import persist
+    from fivebar_calibration.output import persist
     return persist.calibration_yaml(
         DRIVER, [0.7 + 1e-6 * i, 2.44 - 1e-6 * i], [0.02497, 0.07003, 0.09997 + 1e-9 * i],
         comment={'version': i, 'padding': 'x' * (pad + 7 * (i % 13))})
 
 
 def writer(out: Path, start: int, pad: int, naive: bool) -> None:
-    from fivebar_calibration import persist
+    from fivebar_calibration.output import persist
     texts = {}
     print('ready', flush=True)
     i = start
@@ -139,8 +139,8 @@ def run_harness(out: Path, writes: int, naive: bool = False, seed: int = 5,
 
 
 def test_calibration_yaml_is_never_torn_by_a_sigkill_during_200_writes(tmp_path):
-    from fivebar_calibration import persist
-    from fivebar_driver import params
+    from fivebar_calibration.output import persist
+    from fivebar_driver.control import params
     seen = run_harness(tmp_path, WRITES)
     assert seen['done'] >= WRITES and seen['kills'] >= 10, seen
     assert seen['torn'] == [], seen['torn'][:5]

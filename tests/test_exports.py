@@ -12,9 +12,9 @@ import yaml
 from fake_rig import STEP, FakeRig
 from test_procedure import calibrate, settings
 
-from fivebar_calibration import exports, persist
-from fivebar_interfaces_py import kinematics as kin
-from fivebar_interfaces_py import names
+from fivebar_calibration.output import exports, persist
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model import kinematics as kin
 
 CPR = 2 ** 22
 IDENTIFIED = {names.P_HOME_POSITION: [0.734212, 2.420469],

@@ -47,7 +47,7 @@ from rosutil import executable, wait_until
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fivebar_interfaces_py import conversions, names, qos
+from fivebar_interfaces_py.contract import conversions, names, qos
 
 pytestmark = pytest.mark.ros
 
@@ -273,7 +273,7 @@ def test_5_nan_inf_and_absurd_values_are_rejected_counted_reported_and_never_fit
     assert 'rejected' in out_text   # the report shows it
     procs.calibration.wait_for_log('rejected (not finite')
     # never in the fit: every row finite and the identified values as good as without them
-    from fivebar_calibration.sweep_csv import read_sweep
+    from fivebar_calibration.formats.sweep_csv import read_sweep
     sweep = read_sweep(result['files']['sweep_csv'])
     assert np.all(np.isfinite(sweep.meas)) and np.all(np.abs(sweep.meas) < 0.1)
     true_home, true_lengths = TRUTH['paper_experiment']
@@ -326,7 +326,7 @@ def test_12_a_truncated_calibration_file_is_not_adopted_at_all_and_the_rig_calib
     """Documented choice: the driver starts on the nominal values, logs an ERROR and reports
     ``calibration_file_status: error: ...``; a file cut short where it still parses (home
     without lengths) is refused too. Malformed YAML: test_driver_ros.py."""
-    from fivebar_calibration import persist
+    from fivebar_calibration.output import persist
     full = persist.calibration_yaml('/fivebar_driver', [0.7, 2.44],
                                     [0.02497, 0.07003, 0.09997],
                                     [0.02497, 0.07005, 0.06996, 0.09995, 0.10004])

@@ -11,7 +11,7 @@ from fivebar_calibration.identification import (
     identify,
     param_sets,
 )
-from fivebar_interfaces_py.kinematics import NOMINAL
+from fivebar_interfaces_py.model.kinematics import NOMINAL
 
 
 def test_lengths_from_three_points_are_refused():

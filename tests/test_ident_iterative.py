@@ -5,8 +5,8 @@ import pytest
 from ident_helpers import paper_truth, sweep
 
 from fivebar_calibration.identification import build_problem, identify
-from fivebar_calibration.identification import iterative as itm
-from fivebar_interfaces_py.kinematics import NOMINAL
+from fivebar_calibration.identification.solvers import iterative as itm
+from fivebar_interfaces_py.model.kinematics import NOMINAL
 
 MODES = ('displacement', 'absolute')
 

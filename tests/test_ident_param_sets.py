@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from ident_helpers import paper_grid
 
-from fivebar_calibration import identify_cli, report, study_cli
+from fivebar_calibration.cli import identify as identify_cli
+from fivebar_calibration.cli import study as study_cli
 from fivebar_calibration.identification import (
     DEFAULT_METHOD,
     DEFAULT_PARAM_SET,
@@ -16,9 +17,10 @@ from fivebar_calibration.identification import (
 )
 from fivebar_calibration.identification import model_fit as mf
 from fivebar_calibration.identification import param_sets as ps
-from fivebar_calibration.study import simulate_sweep
-from fivebar_interfaces_py import names
-from fivebar_interfaces_py.kinematics import NOMINAL
+from fivebar_calibration.identification.study import simulate_sweep
+from fivebar_calibration.output import report
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model.kinematics import NOMINAL
 
 #: A step off nominal for each unit of free parameter: big enough to see, small enough to stay
 #: in the working mode.

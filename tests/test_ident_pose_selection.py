@@ -5,8 +5,11 @@ import pytest
 from ident_helpers import paper_grid, paper_truth
 
 from fivebar_calibration.identification import select_from_jacobian, select_poses
-from fivebar_calibration.identification.pose_selection import candidate_jacobian, observability
-from fivebar_interfaces_py.kinematics import NOMINAL
+from fivebar_calibration.identification.analysis.pose_selection import (
+    candidate_jacobian,
+    observability,
+)
+from fivebar_interfaces_py.model.kinematics import NOMINAL
 
 
 def _logdet(jac, rows):
@@ -50,7 +53,7 @@ def test_sixteen_chosen_points_match_the_grid_in_displacement_mode():
     # analytic (Cramer-Rao) position accuracy over the 64-point grid after calibration; the
     # Monte Carlo version of this figure is in bench/bench_identification_accuracy.py
     from fivebar_calibration.identification import model_fit as mf
-    from fivebar_interfaces_py import kinematics as kin
+    from fivebar_interfaces_py.model import kinematics as kin
     true = paper_truth(True)
     grid = paper_grid()
     cands = paper_grid(25, 0.025)

@@ -6,10 +6,10 @@ from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, sweep
 
 from fivebar_calibration.identification import build_problem, identify
 from fivebar_calibration.identification import model_fit as mf
-from fivebar_calibration.identification import regression as reg
-from fivebar_calibration.identification.statistics import covariance
-from fivebar_calibration.study import simulate_sweep
-from fivebar_interfaces_py.kinematics import NOMINAL
+from fivebar_calibration.identification.analysis.statistics import covariance
+from fivebar_calibration.identification.solvers import regression as reg
+from fivebar_calibration.identification.study import simulate_sweep
+from fivebar_interfaces_py.model.kinematics import NOMINAL
 
 MODES = ('displacement', 'absolute')
 

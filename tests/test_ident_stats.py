@@ -6,10 +6,10 @@ from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, sweep
 from scipy import stats as sst
 
 from fivebar_calibration.identification import build_problem, identify
-from fivebar_calibration.identification import regression as reg
-from fivebar_calibration.identification import statistics as st
-from fivebar_calibration.study import simulate_sweep
-from fivebar_interfaces_py.kinematics import NOMINAL
+from fivebar_calibration.identification.analysis import statistics as st
+from fivebar_calibration.identification.solvers import regression as reg
+from fivebar_calibration.identification.study import simulate_sweep
+from fivebar_interfaces_py.model.kinematics import NOMINAL
 
 
 def _nlparci_by_formula(x, r, j, alpha=0.05):
@@ -133,7 +133,7 @@ def test_error_stats_definitions():
 def test_before_statistics_match_the_independent_figures():
     # REFERENCE.md: Table III regression+lengths values as the truth, nominal controller,
     # 7 x 7 grid +-25 mm, displacement model: before mean 0.95 mm, max 1.82 mm
-    from fivebar_interfaces_py import kinematics as kin
+    from fivebar_interfaces_py.model import kinematics as kin
     true = kin.FiveBarParams.from_lengths((0.734212, 2.420469),
                                           (0.024889896, 0.069854834, 0.099864719))
     sw = simulate_sweep(true, paper_grid(7), mode='displacement')

@@ -7,7 +7,7 @@ import pytest
 from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, sweep
 
 from fivebar_calibration.identification import holdout, kfold
-from fivebar_calibration.study import simulate_sweep
+from fivebar_calibration.identification.study import simulate_sweep
 
 SIGMA = 1e-5
 FLOOR = SIGMA * math.sqrt(math.pi / 2)     # mean |noise| of one 2-D reading

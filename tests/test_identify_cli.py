@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, run_main, scaled, sweep
 
-from fivebar_calibration import identify_cli
+from fivebar_calibration.cli import identify as identify_cli
+from fivebar_calibration.formats.sweep_csv import make_meta, write_sweep
 from fivebar_calibration.identification import DEFAULT_PARAM_SET
-from fivebar_calibration.study import simulate_sweep
-from fivebar_calibration.sweep_csv import make_meta, write_sweep
-from fivebar_interfaces_py import kinematics as kin
+from fivebar_calibration.identification.study import simulate_sweep
+from fivebar_interfaces_py.model import kinematics as kin
 
 
 def run(*args, cwd=None):

@@ -13,11 +13,12 @@ import math
 import numpy as np
 import pytest
 
-from fivebar_driver import index_slip, motor
-from fivebar_driver.controller import IDLE, UNHOMED, Controller, Limits
-from fivebar_driver.profiles import load_profile
-from fivebar_driver.sim_motors import SimulatedMotorBackend
-from fivebar_interfaces_py import kinematics, names
+from fivebar_driver.control import index_slip, motor
+from fivebar_driver.control.controller import IDLE, UNHOMED, Controller, Limits
+from fivebar_driver.sim.motors import SimulatedMotorBackend
+from fivebar_driver.sim.profiles import load_profile
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model import kinematics
 
 P = 2 * math.pi / 64
 STEP = 2 * math.pi / 2 ** 22
@@ -178,8 +179,8 @@ def test_a_creeping_switch_slips_within_ten_homings():
 def test_cia402_methods_slip_with_the_sign_of_their_homing_direction(method):
     """The CiA 402 drives report d in the frame of their method (sim_cia402.DriveHoming): the
     correction direction * n * P keeps the home true for methods ending below the edge too."""
-    from fivebar_driver import cia402_protocol as p402
-    from fivebar_driver.sim_cia402 import DriveHoming
+    from fivebar_driver.hardware.cia402 import protocol as p402
+    from fivebar_driver.sim.cia402_drive import DriveHoming
     m = p402.HOMING_METHODS[method]
     encoder = motor.with_index_at(motor.EncoderSpec(), 0.7)
     edge = 0.7 - m.side * 0.02           # 0.02 rad before the index, in the homing direction

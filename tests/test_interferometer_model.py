@@ -4,16 +4,17 @@ noise, resolution, faults, freshness."""
 import numpy as np
 import pytest
 
-from fivebar_driver import params
-from fivebar_driver.interferometer_model import (
+from fivebar_driver.control import params
+from fivebar_driver.hardware.sensor import ERROR, OK, WARN, SensorBackend
+from fivebar_driver.sim.interferometer import (
     GROUND_TRUTH_TIMEOUT,
     InterferometerConfig,
     InterferometerModel,
     SimulatedInterferometer,
     quantise,
 )
-from fivebar_driver.sensor import ERROR, OK, WARN, SensorBackend
-from fivebar_interfaces_py import measurement, names
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model import measurement
 
 HOME = np.array([0.0, 0.1162067])
 PTS = HOME + np.array([[0.0, 0.0], [0.01, -0.02], [-0.025, 0.025]])

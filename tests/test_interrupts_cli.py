@@ -27,9 +27,9 @@ from rig import (
 )
 from rosutil import executable, ros_env
 
-from fivebar_calibration import cli_outcome as co
-from fivebar_calibration.calibrate_cli import Interrupted, Interrupts
-from fivebar_interfaces_py import names
+from fivebar_calibration.cli import outcome as co
+from fivebar_calibration.cli.calibrate import Interrupted, Interrupts
+from fivebar_interfaces_py.contract import names
 
 NOMINAL = {names.P_HOME_POSITION: NOMINAL_HOME, names.P_LINK_LENGTHS: NOMINAL_LENGTHS}
 #: Slow enough to interrupt in the middle of the sweep whatever the load: real-time-ish moves

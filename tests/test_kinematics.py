@@ -1,9 +1,10 @@
-"""The shared five-bar model (fivebar_interfaces_py.kinematics): FK/IK, branches, Jacobians."""
+"""The shared five-bar model (fivebar_interfaces_py.model.kinematics): FK/IK, branches,
+Jacobians."""
 
 import numpy as np
 import pytest
 
-from fivebar_interfaces_py import kinematics as k
+from fivebar_interfaces_py.model import kinematics as k
 
 HOME_POINT = np.array([0.0, 0.1162067])  # m, REFERENCE.md (0, 116.2067) mm
 PAPER_SIM = k.FiveBarParams(np.radians(40.0), np.radians(140.0), 0.02497, 0.07003, 0.07003,

@@ -8,9 +8,9 @@ import math
 
 import pytest
 
-from fivebar_driver import calibration_record
-from fivebar_driver.lease import CalibrationLease
-from fivebar_interfaces_py import names
+from fivebar_driver.control import calibration_record
+from fivebar_driver.control.lease import CalibrationLease
+from fivebar_interfaces_py.contract import names
 
 BEFORE = {names.P_HOME_POSITION: [0.785, 2.356], names.P_CALIBRATION_ID: 'a1'}
 

@@ -12,10 +12,11 @@ import yaml
 from fake_rig import PERIOD, FakeHoming, FakeRig, refuse
 from test_procedure import calibrate, settings
 
-from fivebar_calibration import persist, run_record
-from fivebar_calibration.rig_port import CANCELLED, DONE, FAILED, VERIFYING, BeamBreakError
-from fivebar_driver import index_slip
-from fivebar_interfaces_py import names
+from fivebar_calibration.output import persist
+from fivebar_calibration.rig.ports import CANCELLED, DONE, FAILED, VERIFYING, BeamBreakError
+from fivebar_calibration.run import record as run_record
+from fivebar_driver.control import index_slip
+from fivebar_interfaces_py.contract import names
 
 NOMINAL_GEOMETRY = FakeRig().geometry
 EMPTY_RECORD = FakeRig().record

@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from fivebar_driver import motor
-from fivebar_driver.backend import BackendConfig, MotorCommand
-from fivebar_driver.profiles import DEFAULT_SWITCH_OFFSET, load_profile
-from fivebar_driver.sim_motors import SimulatedMotorBackend
-from fivebar_driver.trajectory import Trapezoid
+from fivebar_driver.control import motor
+from fivebar_driver.control.trajectory import Trapezoid
+from fivebar_driver.hardware.backend import BackendConfig, MotorCommand
+from fivebar_driver.sim.motors import SimulatedMotorBackend
+from fivebar_driver.sim.profiles import DEFAULT_SWITCH_OFFSET, load_profile
 
 SPACING = 2 * np.pi / 64
 HOME = np.radians(40.0)

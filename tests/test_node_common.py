@@ -1,4 +1,4 @@
-"""The nodes' shared stop machinery (fivebar_driver.node_common), in the test's own process:
+"""The nodes' shared stop machinery (fivebar_driver.nodes.common), in the test's own process:
 SIGTERM/SIGINT become a stop request, timer callbacks survive a context shut down under them,
 the nodes' fixed-rate loop (``Ticker``) keeps its rate beside the executor's callbacks."""
 
@@ -14,8 +14,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rosutil import ros_context
 
-from fivebar_driver.node_common import StopSignals, spin_once_locked, while_context_ok
-from fivebar_driver.node_common import Ticker as Loop
+from fivebar_driver.nodes.common import StopSignals, spin_once_locked, while_context_ok
+from fivebar_driver.nodes.common import Ticker as Loop
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])

@@ -6,8 +6,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
-from fivebar_interfaces_py.param_spec import ParamSpec, usage
-from fivebar_interfaces_py.parameters import (
+from fivebar_interfaces_py.contract.param_spec import ParamSpec, usage
+from fivebar_interfaces_py.runtime.parameters import (
     StartupError,
     declare_parameters,
     descriptor,

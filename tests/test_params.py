@@ -1,4 +1,5 @@
-"""Pure validation of parameter writes and of the calibration file (fivebar_driver.params)."""
+"""Pure validation of parameter writes and of the calibration file
+(fivebar_driver.control.params)."""
 
 import array
 import math
@@ -8,9 +9,9 @@ import numpy as np
 import pytest
 import yaml
 
-from fivebar_driver import params
-from fivebar_interfaces_py import kinematics as k
-from fivebar_interfaces_py import names
+from fivebar_driver.control import params
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model import kinematics as k
 
 B = params.GeometryBounds()
 CURRENT = {

@@ -6,13 +6,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from fivebar_driver import plant_errors as pe
-from fivebar_driver.backend import BackendConfig, MotorCommand
-from fivebar_driver.controller import IDLE, MOVING, Controller, Limits
-from fivebar_driver.interferometer_model import InterferometerConfig, InterferometerModel
-from fivebar_driver.profiles import ProfileError, load_profile, parse_profile
-from fivebar_driver.sim_motors import SimulatedMotorBackend
-from fivebar_interfaces_py import kinematics as k
+from fivebar_driver.control.controller import IDLE, MOVING, Controller, Limits
+from fivebar_driver.hardware.backend import BackendConfig, MotorCommand
+from fivebar_driver.sim import plant_errors as pe
+from fivebar_driver.sim.interferometer import InterferometerConfig, InterferometerModel
+from fivebar_driver.sim.motors import SimulatedMotorBackend
+from fivebar_driver.sim.profiles import ProfileError, load_profile, parse_profile
+from fivebar_interfaces_py.model import kinematics as k
 
 BASE = load_profile('paper_experiment')
 Q = np.array([0.9, 2.3])   # a working point inside the sweep (rad)

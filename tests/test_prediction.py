@@ -15,12 +15,12 @@ from fake_rig import FakeRig
 from scipy import stats
 from test_procedure import calibrate, settings
 
-from fivebar_calibration import persist, plots
-from fivebar_calibration import report as report_mod
 from fivebar_calibration.identification import identify
-from fivebar_calibration.identification import prediction as pr
-from fivebar_calibration.study import paper_grid, paper_truth, simulate_sweep
-from fivebar_interfaces_py import kinematics as kin
+from fivebar_calibration.identification.analysis import prediction as pr
+from fivebar_calibration.identification.study import paper_grid, paper_truth, simulate_sweep
+from fivebar_calibration.output import persist, plots
+from fivebar_calibration.output import report as report_mod
+from fivebar_interfaces_py.model import kinematics as kin
 
 Q = np.array([[0.9, 2.2], [0.6, 2.5], [1.1, 2.4]])    # absolute joint angles, rad
 P = paper_truth(True)
@@ -232,7 +232,7 @@ def test_on_paper_realistic_the_rig_shows_the_relative_prediction_optimistic():
     """The bench's rig adapter (the real procedure on bench/sim_rig.py, the profile's unmodelled
     errors on): the held-out errors relative to the zero point fall outside the predicted 95 %
     ellipse, which must grow well beyond 1 (inside the model it is ~1: the test above)."""
-    from fivebar_driver.profiles import load_profile
+    from fivebar_driver.sim.profiles import load_profile
     bench = _bench()
     sim = bench.RigSimulator(load_profile('paper_realistic'), bench.default_sensor_sigma())
     cov = bench.coverage_run(sim, paper_grid(7), 3, 8, np.random.default_rng(4),

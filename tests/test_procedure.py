@@ -10,10 +10,8 @@ import numpy as np
 import pytest
 from fake_rig import PAPER_EXPERIMENT, FakeRig, refuse
 
-from fivebar_calibration import persist
-from fivebar_calibration import settings as cfg
-from fivebar_calibration.procedure import Procedure, Run
-from fivebar_calibration.rig_port import (
+from fivebar_calibration.output import persist
+from fivebar_calibration.rig.ports import (
     ADOPTING,
     CANCELLED,
     DONE,
@@ -22,7 +20,9 @@ from fivebar_calibration.rig_port import (
     STATES,
     BeamBreakError,
 )
-from fivebar_interfaces_py import names
+from fivebar_calibration.run import settings as cfg
+from fivebar_calibration.run.procedure import Procedure, Run
+from fivebar_interfaces_py.contract import names
 
 NOMINAL_GEOMETRY = FakeRig().geometry
 
@@ -307,7 +307,7 @@ def test_the_procedure_module_imports_without_rclpy(tmp_path):
             '"sensor_msgs", "geometry_msgs", "diagnostic_msgs", "std_srvs"):\n'
             '            raise ImportError("blocked: " + name)\n'
             'sys.meta_path.insert(0, Block())\n'
-            'import fivebar_calibration.procedure, fivebar_calibration.run_record\n'
+            'import fivebar_calibration.run.procedure, fivebar_calibration.run.record\n'
             'import fivebar_calibration.identification\n'
             'print("ok")\n')
     _prints_ok(code)
@@ -318,7 +318,7 @@ def test_the_registries_load_without_the_fit_and_every_lazy_name_resolves():
     registries) does not load scipy.optimize / scipy.stats; each name of the facade resolves on
     first use."""
     code = ('import sys\n'
-            'import fivebar_calibration.settings, fivebar_calibration.run_record\n'
+            'import fivebar_calibration.run.settings, fivebar_calibration.run.record\n'
             'assert "scipy.optimize" not in sys.modules and "scipy.stats" not in sys.modules\n'
             'from fivebar_calibration import identification as ident\n'
             'eager = {"DEFAULT_METHOD", "DEFAULT_PARAM_SET", "METHODS", "PARAM_SETS", '

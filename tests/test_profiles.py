@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from fivebar_driver import profiles
-from fivebar_driver.profiles import ProfileError, load_profile
+from fivebar_driver.sim import profiles
+from fivebar_driver.sim.profiles import ProfileError, load_profile
 
 
 def test_paper_simulation_truth():

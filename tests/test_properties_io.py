@@ -12,9 +12,7 @@ import yaml
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from fivebar_calibration import persist
-from fivebar_calibration import settings as cal_settings
-from fivebar_calibration.sweep_csv import (
+from fivebar_calibration.formats.sweep_csv import (
     Sweep,
     SweepFileError,
     make_meta,
@@ -22,9 +20,11 @@ from fivebar_calibration.sweep_csv import (
     read_sweep,
     write_sweep,
 )
-from fivebar_driver import params
-from fivebar_interfaces_py import kinematics as kin
-from fivebar_interfaces_py import names
+from fivebar_calibration.output import persist
+from fivebar_calibration.run import settings as cal_settings
+from fivebar_driver.control import params
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model import kinematics as kin
 
 SETTINGS = settings(max_examples=200, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
@@ -136,7 +136,7 @@ def test_a_file_cut_anywhere_reads_its_complete_rows_or_fails_cleanly(good_csv, 
     assert ('torn_row' in sw.meta) == torn
 
 
-# -- driver parameters (fivebar_driver.params, pure) --------------------------------------------
+# -- driver parameters (fivebar_driver.control.params, pure) --------------------------------------
 
 B = params.GeometryBounds()
 CURRENT = {

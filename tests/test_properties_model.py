@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fivebar_interfaces_py import kinematics as k
+from fivebar_interfaces_py.model import kinematics as k
 
 lengths = st.tuples(
     st.floats(0.020, 0.030), st.floats(0.065, 0.075), st.floats(0.065, 0.075),

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from fake_rig import PERIOD, FakeHoming, FakeRig
 
-from fivebar_calibration import persist
-from fivebar_calibration import settings as cfg
-from fivebar_calibration.procedure import Run
-from fivebar_calibration.repeatability import REPEATING, Repeatability
-from fivebar_calibration.rig_port import CANCELLED, DONE, FAILED, PREPARING
-from fivebar_interfaces_py import kinematics
+from fivebar_calibration.output import persist
+from fivebar_calibration.rig.ports import CANCELLED, DONE, FAILED, PREPARING
+from fivebar_calibration.run import settings as cfg
+from fivebar_calibration.run.procedure import Run
+from fivebar_calibration.run.repeatability import REPEATING, Repeatability
+from fivebar_interfaces_py.model import kinematics
 
 N = 8
 
@@ -161,7 +161,7 @@ def test_the_node_serves_repeatability_and_publishes_it_on_result(node):  # noqa
     from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
 
-    from fivebar_interfaces_py import names
+    from fivebar_interfaces_py.contract import names
     for r in node.set_parameters([Parameter(names.P_CAL_REPEAT_COUNT, value=4)]):
         assert r.successful, r.reason
     client = node.create_client(Trigger, node.get_fully_qualified_name() + '/repeatability')

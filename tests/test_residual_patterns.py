@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, simulate_sweep
 
-from fivebar_calibration import identify_cli, run_record
+from fivebar_calibration.cli import identify as identify_cli
 from fivebar_calibration.identification import identify
-from fivebar_calibration.identification import residual_patterns as rp
-from fivebar_calibration.sweep_plan import serpentine
-from fivebar_interfaces_py import kinematics as kin
+from fivebar_calibration.identification.analysis import residual_patterns as rp
+from fivebar_calibration.run import record as run_record
+from fivebar_calibration.sweep.plan import serpentine
+from fivebar_interfaces_py.model import kinematics as kin
 
 TRUE = paper_truth(True)
 #: 8 x 8 grid +-25 mm in boustrophedon order, as the calibration node sweeps it.
@@ -173,7 +174,7 @@ def test_the_verdict_inside_the_model_is_adequate():
 
 
 def test_a_verdict_without_patterns_keeps_the_larger_set():
-    from fivebar_calibration.identification import statistics as st
+    from fivebar_calibration.identification.analysis import statistics as st
     test = st.chi2_test(np.full(100, 5.0), 5)
     ad = st.Adequacy.from_test(test, 'extended', SimpleNamespace(detected=[]))
     assert not ad.adequate and ad.suggested_param_set == 'extended' and ad.causes == []

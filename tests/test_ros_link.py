@@ -14,9 +14,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosutil import ros_context
 from std_srvs.srv import Trigger
 
-from fivebar_calibration.rig_port import RefusedError, RunError, Waits
-from fivebar_calibration.ros_rig import RosRig
-from fivebar_interfaces_py import conversions, names
+from fivebar_calibration.rig.ports import RefusedError, RunError, Waits
+from fivebar_calibration.ros.rig import RosRig
+from fivebar_interfaces_py.contract import conversions, names
 
 DRIVER = '/' + names.DRIVER_NODE
 

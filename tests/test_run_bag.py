@@ -19,13 +19,16 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from test_procedure import calibrate, settings
 
-from fivebar_calibration import bag_read, identify_cli, persist, sampling
-from fivebar_calibration.bag_record import BagRecorder
-from fivebar_calibration.recording import BagTopics
-from fivebar_calibration.rig_port import CANCELLED, FAILED, SWEEPING
-from fivebar_calibration.sweep_csv import read_sweep
-from fivebar_interfaces_py import kinematics as kin
-from fivebar_interfaces_py import measurement
+from fivebar_calibration.cli import identify as identify_cli
+from fivebar_calibration.formats import bag_read
+from fivebar_calibration.formats.bag_write import BagRecorder
+from fivebar_calibration.formats.recording import BagTopics
+from fivebar_calibration.formats.sweep_csv import read_sweep
+from fivebar_calibration.output import persist
+from fivebar_calibration.rig.ports import CANCELLED, FAILED, SWEEPING
+from fivebar_calibration.sweep import sampling
+from fivebar_interfaces_py.model import kinematics as kin
+from fivebar_interfaces_py.model import measurement
 
 TOPICS = BagTopics()
 

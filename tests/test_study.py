@@ -5,8 +5,8 @@ import json
 import numpy as np
 from ident_helpers import run_main
 
-from fivebar_calibration import study_cli
-from fivebar_calibration.study import CASES, run_study, simulate_sweep
+from fivebar_calibration.cli import study as study_cli
+from fivebar_calibration.identification.study import CASES, run_study, simulate_sweep
 
 
 def test_small_study_noise_free_and_noisy():
@@ -39,7 +39,7 @@ def test_deterministic_for_a_seed():
 
 
 def test_simulated_std_column():
-    from fivebar_interfaces_py import kinematics as kin
+    from fivebar_interfaces_py.model import kinematics as kin
     sw = simulate_sweep(kin.NOMINAL, kin.grid(3, 0.01), mode='absolute', noise=1e-5,
                         n_samples=50, rng=np.random.default_rng(0))
     assert np.all(sw.n_samples == 50)

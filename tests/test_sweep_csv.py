@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as hs
 from ident_helpers import FOUR_LINKS, paper_truth, scaled, sweep
 
-from fivebar_calibration.sweep_csv import (
+from fivebar_calibration.formats.sweep_csv import (
     COLUMNS,
     Sweep,
     SweepFileError,

@@ -22,9 +22,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'calibrate = fivebar_calibration.calibrate_cli:main',
-            'identify = fivebar_calibration.identify_cli:main',
-            'study = fivebar_calibration.study_cli:main',
+            'calibrate = fivebar_calibration.cli.calibrate:main',
+            'identify = fivebar_calibration.cli.identify:main',
+            'study = fivebar_calibration.cli.study:main',
         ],
     },
 )

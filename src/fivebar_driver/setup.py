@@ -25,8 +25,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'driver = fivebar_driver.driver_node:main',
-            'interferometer = fivebar_driver.interferometer_node:main',
+            'driver = fivebar_driver.nodes.driver:main',
+            'interferometer = fivebar_driver.nodes.interferometer:main',
         ],
     },
 )

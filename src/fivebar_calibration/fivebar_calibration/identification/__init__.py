@@ -39,12 +39,24 @@ covariance, chi-square, Table III figures), ``results`` (the report types),
 from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
-from .methods import DEFAULT_METHOD, METHODS
-from .param_sets import DEFAULT as DEFAULT_PARAM_SET
-from .param_sets import PARAM_SETS, ParamSet
+from fivebar_calibration.identification.methods import DEFAULT_METHOD, METHODS
+from fivebar_calibration.identification.param_sets import DEFAULT as DEFAULT_PARAM_SET
+from fivebar_calibration.identification.param_sets import PARAM_SETS, ParamSet
 
 if TYPE_CHECKING:
-    from .facade import (
+    from fivebar_calibration.identification.analysis.identifiability import Identifiability, assess
+    from fivebar_calibration.identification.analysis.pose_selection import (
+        PoseSelection,
+        select_from_jacobian,
+        select_poses,
+    )
+    from fivebar_calibration.identification.analysis.statistics import Adequacy
+    from fivebar_calibration.identification.analysis.validation import (
+        ValidationResult,
+        holdout,
+        kfold,
+    )
+    from fivebar_calibration.identification.facade import (
         IdentificationError,
         IdentificationReport,
         MethodResult,
@@ -54,10 +66,6 @@ if TYPE_CHECKING:
         reading_residuals,
         target_errors,
     )
-    from .identifiability import Identifiability, assess
-    from .pose_selection import PoseSelection, select_from_jacobian, select_poses
-    from .statistics import Adequacy
-    from .validation import ValidationResult, holdout, kfold
 
 #: Where each name of the facade lives. They load on first use (PEP 562): the registries above
 #: are all that a node needs to declare its parameters, and importing the fit (scipy.optimize,
@@ -66,11 +74,11 @@ _LAZY = {
     **dict.fromkeys(('IdentificationError', 'IdentificationReport', 'MethodResult',
                      'build_problem', 'identify', 'position_errors', 'reading_residuals',
                      'target_errors'), 'facade'),
-    **dict.fromkeys(('Identifiability', 'assess'), 'identifiability'),
+    **dict.fromkeys(('Identifiability', 'assess'), 'analysis.identifiability'),
     **dict.fromkeys(('PoseSelection', 'select_from_jacobian', 'select_poses'),
-                    'pose_selection'),
-    'Adequacy': 'statistics',
-    **dict.fromkeys(('ValidationResult', 'holdout', 'kfold'), 'validation'),
+                    'analysis.pose_selection'),
+    'Adequacy': 'analysis.statistics',
+    **dict.fromkeys(('ValidationResult', 'holdout', 'kfold'), 'analysis.validation'),
 }
 
 

@@ -41,25 +41,24 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fivebar_interfaces_py import kinematics as kin
-from fivebar_interfaces_py import measurement as meas_eq
-
-from ..sweep_csv import Sweep
-from . import identifiability as ident
-from . import iterative as itm
-from . import methods as mth
-from . import model_fit as mf
-from . import param_sets as ps
-from . import regression as reg
-from . import residual_patterns as rpat
-from . import statistics as st
-from .results import (
+from fivebar_calibration.formats.sweep_csv import Sweep
+from fivebar_calibration.identification import methods as mth
+from fivebar_calibration.identification import model_fit as mf
+from fivebar_calibration.identification import param_sets as ps
+from fivebar_calibration.identification.analysis import identifiability as ident
+from fivebar_calibration.identification.analysis import residual_patterns as rpat
+from fivebar_calibration.identification.analysis import statistics as st
+from fivebar_calibration.identification.results import (
     IdentificationError,
     IdentificationReport,
     MethodResult,
     extended_lengths,
     jsonable,
 )
+from fivebar_calibration.identification.solvers import iterative as itm
+from fivebar_calibration.identification.solvers import regression as reg
+from fivebar_interfaces_py.model import kinematics as kin
+from fivebar_interfaces_py.model import measurement as meas_eq
 
 __all__ = ['IdentificationError', 'IdentificationReport', 'MethodResult', 'build_problem',
            'identify', 'jsonable', 'position_errors', 'reading_residuals', 'target_errors']
@@ -275,7 +274,7 @@ def _check_arguments(sweep: Sweep, method: str, param_set: str, solver: str, upd
     if update not in itm.UPDATES:
         raise ValueError(f'update must be one of {", ".join(itm.UPDATES)}, got {update!r}')
     if not isinstance(sweep, Sweep):
-        raise ValueError('sweep must be a Sweep (fivebar_calibration.sweep_csv)')
+        raise ValueError('sweep must be a Sweep (fivebar_calibration.formats.sweep_csv)')
     if mode is not None and mode not in meas_eq.MODES:
         raise ValueError(f'mode must be one of {", ".join(meas_eq.MODES)}, got {mode!r}')
 

@@ -37,10 +37,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fivebar_interfaces_py import kinematics as kin
-from fivebar_interfaces_py import measurement as meas_eq
-
-from . import param_sets as ps
+from fivebar_calibration.identification import param_sets as ps
+from fivebar_interfaces_py.model import kinematics as kin
+from fivebar_interfaces_py.model import measurement as meas_eq
 
 # The free parameters and the named sets live in param_sets; these are views of it.
 FULL_NAMES = ps.FULL_NAMES

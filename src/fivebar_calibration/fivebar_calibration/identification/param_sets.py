@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from fivebar_interfaces_py import kinematics as kin
-from fivebar_interfaces_py import names
+from fivebar_interfaces_py.contract import names
+from fivebar_interfaces_py.model import kinematics as kin
 
 #: Full parameter vector: the robot's seven and the interferometer frame rotation (rad).
 FULL_NAMES = kin.PARAM_NAMES + ('rotation',)

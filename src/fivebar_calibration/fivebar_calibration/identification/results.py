@@ -14,12 +14,11 @@ from typing import Any
 
 import numpy as np
 
-from fivebar_interfaces_py import kinematics as kin
-from fivebar_interfaces_py import names as contract
-
-from . import identifiability as ident
-from . import param_sets as ps
-from . import statistics as st
+from fivebar_calibration.identification import param_sets as ps
+from fivebar_calibration.identification.analysis import identifiability as ident
+from fivebar_calibration.identification.analysis import statistics as st
+from fivebar_interfaces_py.contract import names as contract
+from fivebar_interfaces_py.model import kinematics as kin
 
 
 class IdentificationError(ValueError):

@@ -1,0 +1,291 @@
+"""``calibrate --client``: start a calibration on a running node, follow it, tell its outcome.
+
+Calls the node's ``~/start``, follows ``~/progress`` (a progress bar on stderr), prints the run's
+``~/result``. A node that goes silent during the run (no ``~/progress`` for ``NODE_SILENT`` s:
+killed or hung) ends the client with exit 1 and the reason. On Ctrl-C or SIGTERM (or
+``--timeout``) it calls ``~/cancel``, then waits for the node's final record of the run (at
+most ``cli_outcome.settle_timeout`` of the node's own timeouts, or until the node goes silent)
+and tells what the record says (``cli_outcome.interrupted``); with no record it says the
+outcome is unknown and where the run's report.json is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+import time
+
+from fivebar_calibration.cli import outcome as co
+from fivebar_calibration.cli.calibrate import (
+    INTERRUPTS,
+    Interrupted,
+    ProgressBar,
+    _fail_line,
+    _init,
+    corrected_poses,
+    emit,
+    emit_finished,
+    shutdown,
+    spin,
+)
+
+#: Seconds without ~/progress from a running node (it sends one at least every second) after
+#: which it counts as gone (killed, hung).
+NODE_SILENT = 5.0
+#: Seconds allowed for the node's ``~/start`` answer (bounded by its discovery and service
+#: timeouts) and for the small calls (``~/cancel``, ``get_parameters``).
+START_TIMEOUT, CALL_TIMEOUT = 120.0, 10.0
+
+
+class ClientSession:
+    """One ``calibrate --client`` run against the calibration node ``args.node``."""
+
+    def __init__(self, node, args: argparse.Namespace) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from rcl_interfaces.srv import GetParameters
+        from std_msgs.msg import String
+        from std_srvs.srv import Trigger
+
+        from fivebar_interfaces_py.contract import names, qos
+        self.node, self.args = node, args
+        self.ns = node.get_namespace().rstrip('/')
+        cal = args.node or names.CALIBRATION_NODE
+        self.cal = cal if cal.startswith('/') else f'{self.ns}/{cal}'
+        self.cond = threading.Condition()
+        self.progress: dict | None = None
+        self.results: list[dict] = []
+        self.heard = time.monotonic()
+        node.create_subscription(DiagnosticStatus, f'{self.cal}/progress', self._on_progress,
+                                 qos.LATCHED)
+        node.create_subscription(String, f'{self.cal}/result', self._on_result, qos.LATCHED)
+        self.start_client = node.create_client(Trigger, f'{self.cal}/start')
+        self.cancel_client = node.create_client(Trigger, f'{self.cal}/cancel')
+        self.params_client = node.create_client(GetParameters, f'{self.cal}/get_parameters')
+        self.bar = ProgressBar(not args.quiet)
+        self.start_future = None
+        self.run_id: str | None = None
+        self.run_dir: str | None = None
+        self.bound = co.settle_timeout(5.0, 30.0)
+
+    # -- callbacks (executor thread) --------------------------------------------------------------
+    def _on_progress(self, msg) -> None:
+        from fivebar_interfaces_py.contract import conversions
+        with self.cond:
+            self.progress = conversions.diagnostic_values(msg)
+            self.heard = time.monotonic()
+            self.cond.notify_all()
+
+    def _on_result(self, msg) -> None:
+        try:
+            data = json.loads(msg.data)
+        except ValueError:
+            return
+        with self.cond:
+            self.results.append(data)
+            self.cond.notify_all()
+
+    # -- waiting ----------------------------------------------------------------------------------
+    def _wait_future(self, future, timeout: float, interruptible: bool = False):
+        """The future's result, or None after ``timeout`` s (or on an interrupt, if
+        ``interruptible``: ``Interrupted`` is raised here, in our own code, never into a wait)."""
+        end = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < end:
+            if interruptible:
+                INTERRUPTS.check()
+            with self.cond:
+                self.cond.wait(0.05)
+        return future.result() if future.done() else None
+
+    def call(self, client, timeout: float, request=None, interruptible: bool = False):
+        """A service call's answer, or None when none came within ``timeout`` s (or
+        ``Interrupted``, if ``interruptible``: ``_wait_future``)."""
+        if request is None:
+            from std_srvs.srv import Trigger
+            request = Trigger.Request()
+        return self._wait_future(client.call_async(request), timeout, interruptible)
+
+    def _run_result(self) -> dict | None:
+        """The ``~/result`` of our run (the last one heard, if the run id is unknown)."""
+        with self.cond:
+            mine = [r for r in self.results if self.run_id is None or r.get('run') == self.run_id]
+        return mine[-1] if mine else None
+
+    def _silent(self) -> float:
+        with self.cond:
+            return time.monotonic() - self.heard
+
+    def _seen_state(self) -> str | None:
+        from fivebar_interfaces_py.contract import names
+        with self.cond:
+            p = self.progress
+        if p is None or (self.run_id is not None and p.get('run') not in (None, self.run_id)):
+            return None
+        return p.get(names.CAL_KEY_STATE)
+
+    # -- the run ----------------------------------------------------------------------------------
+    def main(self) -> int:
+        try:
+            outcome = self._start()
+            if outcome is not None:
+                return emit(outcome, self.args.json)
+            result = self._follow()
+            if isinstance(result, co.Outcome):
+                return emit(result, self.args.json)
+            INTERRUPTS.quiet()
+            self.bar.close()
+            return emit_finished(co.finished(result), self.args, lambda: self._poses(result))
+        except Interrupted:
+            return emit(self._settle('interrupted', co.EXIT_INTERRUPTED), self.args.json)
+
+    def _start(self) -> co.Outcome | None:
+        """Call ``~/start``; an Outcome when the run was not started, else None."""
+        deadline = time.monotonic() + self.args.wait
+        while not self.start_client.wait_for_service(timeout_sec=0.1):
+            INTERRUPTS.check()
+            if time.monotonic() >= deadline:
+                return co.Outcome(co.EXIT_NOT_FOUND, f'calibration node {self.cal} not found '
+                                                     f'within {self.args.wait:g} s')
+        from std_srvs.srv import Trigger
+        self.start_future = self.start_client.call_async(Trigger.Request())
+        answer = self._wait_future(self.start_future, START_TIMEOUT, interruptible=True)
+        if answer is None:
+            return co.Outcome(co.EXIT_FAILED, f'no answer from {self.cal}/start')
+        if not answer.success:
+            return co.Outcome(co.EXIT_FAILED, answer.message)
+        self._take_answer(answer.message)
+        if not self.args.quiet:
+            print(f'calibrate: {answer.message}', file=sys.stderr)
+        self._learn_timeouts()
+        return None
+
+    def _take_answer(self, message: str) -> None:
+        self.run_id, self.run_dir = co.run_from_answer(message)
+
+    def _learn_timeouts(self) -> None:
+        """The wait after a cancel, from the node's own service and point timeouts."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        from fivebar_interfaces_py.contract import names
+        wanted = [names.P_CAL_SERVICE_TIMEOUT, names.P_CAL_POINT_TIMEOUT]
+        if not self.params_client.service_is_ready():
+            return
+        res = self.call(self.params_client, CALL_TIMEOUT, GetParameters.Request(names=wanted),
+                        interruptible=True)
+        try:
+            self.bound = co.settle_timeout(*(float(parameter_value_to_python(v))
+                                             for v in res.values))
+        except (AttributeError, TypeError, ValueError):
+            pass   # no answer, or not numbers: the defaults
+
+    def _follow(self) -> dict | co.Outcome:
+        """Follow the run to its result; an Outcome when the node went silent or on --timeout."""
+        from fivebar_interfaces_py.contract import names
+        timeout = self.args.timeout
+        deadline = time.monotonic() + timeout if timeout > 0 else float('inf')
+        with self.cond:
+            self.heard = time.monotonic()
+        while True:
+            result = self._run_result()
+            if result is not None:
+                return result
+            silent = self._silent()
+            if silent > NODE_SILENT:
+                self.bar.close()
+                return co.Outcome(co.EXIT_FAILED,
+                                  f'calibration node {self.cal} went silent during run '
+                                  f'{self.run_id} (no progress for {silent:.0f} s; '
+                                  f'last: {self._where()}): killed or hung')
+            with self.cond:
+                p = self.progress
+            if p is not None and (self.run_id is None or p.get('run') == self.run_id):
+                self.bar.update(p.get(names.CAL_KEY_STATE, '?'),
+                                int(p.get(names.CAL_KEY_POINT, 0)),
+                                int(p.get(names.CAL_KEY_TOTAL, 0)),
+                                float(p.get(names.CAL_KEY_ETA, 'nan')))
+            if time.monotonic() > deadline:
+                return self._settle(f'gave up after --timeout {timeout:g} s', co.EXIT_FAILED)
+            INTERRUPTS.check()
+            with self.cond:
+                self.cond.wait(0.1)
+
+    def _where(self) -> str:
+        from fivebar_interfaces_py.contract import names
+        with self.cond:
+            p = self.progress
+        if not p:
+            return 'unknown state'
+        return (f'{p.get(names.CAL_KEY_STATE, "?")}, point {p.get(names.CAL_KEY_POINT)} of '
+                f'{p.get(names.CAL_KEY_TOTAL)}')
+
+    def _poses(self, result: dict) -> None:
+        from fivebar_interfaces_py.contract import names
+        driver = result.get('driver') or f'{self.ns}/{names.DRIVER_NODE}'
+        corrected_poses(self.node, f'{driver.rsplit("/", 1)[0]}/{names.CORRECTED_POSE}',
+                        self.args.corrected_pose, 5.0)
+
+    # -- after an interrupt or --timeout ---------------------------------------------------------
+    def _settle(self, why: str, cancelled_code: int) -> co.Outcome:
+        """Cancel the run (if one was started or is being started), wait for the node's final
+        record of it and derive the outcome from that record."""
+        INTERRUPTS.quiet()
+        self.bar.close()
+        future = self.start_future
+        if future is None:
+            return co.interrupted(None, started=False, why=why, cancelled_code=cancelled_code)
+        if self.run_id is None and future.done():
+            answer = future.result()
+            if answer is None or not answer.success:
+                return co.interrupted(None, started=False, why=why, cancelled_code=cancelled_code)
+            self._take_answer(answer.message)
+        _fail_line(f'{why}: cancelling the calibration (the robot stops)')
+        answer = self.call(self.cancel_client, CALL_TIMEOUT)
+        found = co.state_from_answer(answer.message if answer else None) or self._seen_state()
+        if self.run_id is None:   # the ~/start answer is on its way: the run it started
+            start = self._wait_future(future, self.bound)
+            if start is None or not start.success:
+                reason = start.message if start is not None else 'no answer to ~/start'
+                return co.Outcome(cancelled_code, f'{why} before the run started ({reason}): '
+                                                  'nothing adopted')
+            self._take_answer(start.message)
+        result, waited = self._wait_result()
+        if result is None:
+            result = co.final_report(self.run_dir, self.run_id)
+        return co.interrupted(co.recorded(result), started=True, found=found, waited=waited,
+                              run_dir=self.run_dir, why=why, cancelled_code=cancelled_code)
+
+    def _wait_result(self) -> tuple[dict | None, float]:
+        """(the run's final record, or None; seconds waited): up to ``self.bound`` s, less if
+        the node goes silent (killed: nothing will come)."""
+        t0 = time.monotonic()
+        with self.cond:
+            self.heard = max(self.heard, t0 - 1.0)
+        while time.monotonic() - t0 < self.bound:
+            result = self._run_result()
+            if result is not None:
+                return result, time.monotonic() - t0
+            if self._silent() > NODE_SILENT:
+                break
+            with self.cond:
+                self.cond.wait(0.1)
+        return None, time.monotonic() - t0
+
+
+def run_client(args: argparse.Namespace, ros_args: list[str]) -> int:
+    """``calibrate --client``."""
+    import rclpy
+    node = spinner = None
+    try:
+        _init(ros_args)
+        node = rclpy.create_node('calibrate_client')
+        INTERRUPTS.quiet()   # threads from here on: polled, never raised (Interrupts)
+        spinner = spin(node)
+        return ClientSession(node, args).main()
+    except Interrupted:   # before the session could start anything
+        return emit(co.interrupted(None, started=False), args.json)
+    finally:
+        INTERRUPTS.quiet()
+        shutdown(spinner, node)
+

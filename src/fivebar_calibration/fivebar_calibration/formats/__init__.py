@@ -1,0 +1,1 @@
+"""The formats of a sweep and a run: CSV, rosbag2, and the recorder seam."""

@@ -1,0 +1,2 @@
+"""What a fit means: statistics, identifiability, residual patterns, prediction, validation,
+pose selection."""

@@ -1,0 +1,1 @@
+"""The identification methods: the paper's iterative method and the regressions."""

@@ -1,0 +1,1 @@
+"""What a run leaves behind: files, reports, plots and exports."""

@@ -1,0 +1,1 @@
+"""The calibration node and its ROS adapters of the robot and sensor ports."""

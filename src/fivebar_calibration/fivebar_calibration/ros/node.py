@@ -1,0 +1,353 @@
+"""ROS 2 node ``fivebar_calibration``: serves calibrations of the rig it is pointed at.
+
+Wiring only. The procedure (``procedure.Procedure``, no rclpy) runs in a thread of its own and
+reaches the rig through ``ros_rig.RosRig``; this node declares the parameters, serves
+``~/start`` and ``~/cancel``, publishes ``~/progress`` and ``~/result`` and hosts the in-process
+API that ``calibrate --once`` and the tests use.
+
+* ``~/start`` (std_srvs/Trigger) answers once the checks before motion are done: started, or why
+  not (already running; driver or interferometer not found; mode mismatch; a planned point
+  unreachable or near a singularity, named; a plan that cannot identify the parameter set;
+  another node commanding the driver; output folder not writable).
+* ``~/repeatability`` (std_srvs/Trigger): a homing-repeatability run (``repeatability``),
+  answered as ``~/start`` once its checks before motion are done, refused while any run goes
+  on, stopped by ``~/cancel``, with ``~/progress``; its result on ``~/result`` (key
+  ``repeatability``).
+* ``~/cancel`` (std_srvs/Trigger): the robot stops, nothing is adopted (values already adopted
+  are rolled back); a run already persisting completes and says so.
+* ``~/progress`` (DiagnosticStatus, latched): state, point, total, eta_s, running, ...; at least
+  every ``PROGRESS_HEARTBEAT`` s during a run, so a client can tell a long step from a node that
+  is gone.
+* ``~/result`` (std_msgs/String JSON, latched): the last run's record (``run_record``), SI units.
+* With ``record_bag`` (default true) each run is recorded in its folder as a rosbag2
+  (``bag_record.BagRecorder``, stamped with this node's clock).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from fivebar_calibration.formats.bag_write import BagRecorder
+from fivebar_calibration.formats.recording import bag_topics
+from fivebar_calibration.output import persist
+from fivebar_calibration.rig.ports import FINAL, IDLE
+from fivebar_calibration.ros.rig import RosRig, resolve
+from fivebar_calibration.run import record as run_record
+from fivebar_calibration.run import settings as cfg
+from fivebar_calibration.run.procedure import Procedure, Run
+from fivebar_calibration.run.repeatability import Repeatability
+from fivebar_interfaces_py.contract import conversions, names, qos
+from fivebar_interfaces_py.runtime.parameters import (
+    StartupError,
+    declare_parameters,
+    parameter_value,
+)
+
+#: Shortest interval (s) between ~/progress messages within a state.
+PROGRESS_PERIOD = 0.05
+#: Longest interval (s) between ~/progress messages while a run goes on.
+PROGRESS_HEARTBEAT = 1.0
+
+
+class CalibrationNode(Node):
+    """The calibration node; see the module docstring."""
+
+    def __init__(self, rig: Callable[[Node, str, str], RosRig] | None = None,
+                 **kwargs: Any) -> None:
+        """``rig(node, driver, interferometer)`` makes the rig's port (default ``RosRig``;
+        the tests pass an in-process fake)."""
+        super().__init__(names.CALIBRATION_NODE, **kwargs)
+        self._internal = threading.local()
+        self._declare()
+        self.settings = cfg.Settings.from_params(self._param_values())
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        ns = self.get_namespace()
+        self.driver = resolve(ns, self.settings.driver_node)
+        self.interferometer = resolve(ns, self.settings.interferometer_node)
+        self.rig = (rig or RosRig)(self, self.driver, self.interferometer)
+        self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)   # notified at progress and a run's end
+        self._run: Run | None = None
+        self._last_run: Run | None = None
+        self._prepared: Future | None = None     # the ~/start answer of the current run
+        self._prepared_event = threading.Event()  # the same, for the in-process API
+        self._sent = (-math.inf, '')   # when ~/progress was last published, its message
+        self._thread: threading.Thread | None = None
+        g = ReentrantCallbackGroup()
+        # without QoS-event waitables, as the other nodes' publishers: fewer entities in every
+        # wait-set rebuild of the executor
+        self._pub_progress = qos.publisher(self, DiagnosticStatus, names.CAL_PROGRESS,
+                                           qos.LATCHED)
+        self._pub_result = qos.publisher(self, String, names.CAL_RESULT, qos.LATCHED)
+        self.create_service(Trigger, names.CAL_START, self._on_start, callback_group=g)
+        self.create_service(Trigger, names.CAL_CANCEL, self._on_cancel, callback_group=g)
+        self.create_service(Trigger, names.CAL_REPEATABILITY, self._on_repeatability,
+                            callback_group=g)
+        self.create_timer(PROGRESS_HEARTBEAT, self._heartbeat, callback_group=g)
+        # loaded now (a second or more), so that the first ~/start answers at once
+        import fivebar_calibration.identification  # noqa: F401  (its import cost now)
+        self._publish_progress(None, IDLE, 'ready')
+        self.get_logger().info(
+            f'ready: driver {self.driver}, interferometer {self.interferometer}; call '
+            f'{self.get_fully_qualified_name()}/start')
+
+    # -- parameters ----------------------------------------------------------------------------
+    def _declare(self) -> None:
+        """Declare every parameter; ValueError (one line: ``calibrate`` prints it and exits 2)
+        for a start value of the wrong type, out of range or refused by its check."""
+        try:
+            declare_parameters(self, tuple(cfg.PARAMETERS.values()))
+        except StartupError as exc:
+            raise ValueError(str(exc)) from None
+        for name in cfg.PARAMETERS:
+            reason = cfg.check(name, self._value(name))
+            if reason:
+                raise ValueError(f'bad start value: {reason}')
+
+    def _set_internal(self, parameters: list[Parameter]) -> None:
+        self._internal.ok = True
+        try:
+            self.set_parameters(parameters)
+        finally:
+            self._internal.ok = False
+
+    def _value(self, name: str) -> Any:
+        v = parameter_value(self, name)
+        return [float(x) for x in v] if isinstance(v, list) else v
+
+    def _param_values(self) -> dict[str, Any]:
+        return {n: self._value(n) for n in cfg.PARAMETERS}
+
+    def _check_parameters(self, parameters: Sequence[Parameter]) -> SetParametersResult:
+        """On-set: validate only; unknown names pass through."""
+        for p in parameters:
+            spec = cfg.PARAMETERS.get(p.name)
+            if spec is None:
+                continue
+            if p.name in cfg.OUTPUTS and not getattr(self._internal, 'ok', False):
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'{p.name} is an output of the calibration and cannot be set')
+            value = list(p.value) if isinstance(p.value, (list, tuple)) or \
+                hasattr(p.value, 'tolist') else p.value
+            reason = cfg.check(p.name, value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:
+        """Post-set: the next run uses the new settings (a running one keeps its snapshot)."""
+        if any(p.name in cfg.PARAMETERS for p in parameters):
+            self.settings = cfg.Settings.from_params(self._param_values())
+
+    def _set_outputs(self, values: dict[str, list[float]]) -> None:
+        outputs = {names.P_HOME_POSITION: names.P_CAL_ID_HOME,
+                   names.P_LINK_LENGTHS: names.P_CAL_ID_LENGTHS,
+                   names.P_LINK_LENGTHS_EXTENDED: names.P_CAL_ID_LENGTHS_EXT}
+        self._set_internal([Parameter(outputs[n], Parameter.Type.DOUBLE_ARRAY,
+                                      [float(x) for x in v]) for n, v in values.items()])
+
+    # -- runs ----------------------------------------------------------------------------------
+    def _begin(self, kind: str = 'calibration') -> tuple[Run | None, str]:
+        """Start a run's thread unless one runs; (run, '') or (None, why not). ``kind``:
+        'calibration' or 'repeatability'."""
+        with self._lock:
+            run = self._run
+            if run is not None:
+                return None, f'already running: {run.state}, point {run.point} of {run.total}'
+            run = Run(self.settings, persist.utc_stamp(), persist.iso_now())
+            self._prepared = Future(executor=self.executor)
+            self._prepared.add_done_callback(lambda _f: None)   # wakes the executor when done
+            self._prepared_event = threading.Event()
+            self._run = run
+        procedure = self._procedure(run) if kind == 'calibration' else Repeatability(
+            self.rig, run, node=self.get_fully_qualified_name(),
+            namespace=self.get_namespace(), progress=self._on_progress, log=self._log,
+            on_prepared=self._on_prepared)
+        self._thread = threading.Thread(target=self._work, args=(procedure,), daemon=True,
+                                        name='fivebar-calibration')
+        self._thread.start()
+        return run, ''
+
+    def _procedure(self, run: Run) -> Procedure:
+        node = self.get_fully_qualified_name()
+        recorder = BagRecorder(bag_topics(node, self.driver, self.interferometer),
+                               lambda: self.get_clock().now().nanoseconds) \
+            if run.settings.record_bag else None
+        return Procedure(self.rig, run, node=node, namespace=self.get_namespace(),
+                         progress=self._on_progress, log=self._log,
+                         on_prepared=self._on_prepared, on_identified=self._set_outputs,
+                         recorder=recorder)
+
+    def _work(self, procedure: Procedure | Repeatability) -> None:
+        """The run's thread: the procedure always ends in a final state; then tell, and be
+        ready for the next run first (a client reacting to the result may start at once)."""
+        run = procedure.run
+        try:
+            procedure.run_all()
+        finally:
+            with self._lock:
+                self._last_run, self._run = run, None
+                self._cond.notify_all()
+            self._publish_progress(run, run.state, run.result.get('message', run.state))
+            self._pub_result.publish(String(data=json.dumps(run.result.get('_final', {}))))
+
+    def _on_prepared(self, run: Run) -> None:
+        future = self._prepared
+        if run is self._run and not self._prepared_event.is_set():
+            self._prepared_event.set()
+            if future is not None and not future.done():
+                future.set_result(run.answer)
+
+    def _log(self, level: str, text: str) -> None:
+        # one call site per severity: rclpy ties a call site to the severity it first used
+        log = self.get_logger()
+        if level == 'error':
+            log.error(text)
+        elif level == 'warn':
+            log.warning(text)
+        elif level == 'info':
+            log.info(text)
+        else:
+            log.debug(text)
+
+    async def _on_start(self, request: Trigger.Request,
+                        response: Trigger.Response) -> Trigger.Response:
+        """Answer once the checks before motion are done; the run's thread makes the service
+        calls, this callback only awaits its verdict, so the executor keeps running."""
+        return await self._answer_begin('calibration', response)
+
+    async def _on_repeatability(self, request: Trigger.Request,
+                                response: Trigger.Response) -> Trigger.Response:
+        """As ``~/start``, for a homing-repeatability run."""
+        return await self._answer_begin('repeatability', response)
+
+    async def _answer_begin(self, kind: str, response: Trigger.Response) -> Trigger.Response:
+        run, reason = self._begin(kind)
+        prepared = self._prepared
+        if run is None or prepared is None:
+            self.get_logger().warning(f'start refused: {reason}')
+            response.success, response.message = False, reason
+            return response
+        response.success, response.message = await prepared
+        return response
+
+    def _on_cancel(self, request: Trigger.Request,
+                   response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            run = self._run
+            if run is None:
+                response.success, response.message = False, 'no calibration is running'
+                return response
+            stops = run.request_cancel()
+        self.rig.wake()
+        response.success = True
+        response.message = (f'cancelling: {run.interrupted_in}, point {run.point} of '
+                            f'{run.total}' if stops else
+                            f'too late to cancel: the run is {run.state} and will complete')
+        self.get_logger().info(response.message)
+        return response
+
+    # -- progress ------------------------------------------------------------------------------
+    def _on_progress(self, run: Run, state: str, message: str, throttle: bool) -> None:
+        if state in FINAL:
+            return   # published by _work once the node is ready for the next run
+        if throttle and time.monotonic() - self._sent[0] < PROGRESS_PERIOD:
+            return
+        self._publish_progress(run, state, message)
+        with self._cond:
+            self._cond.notify_all()
+
+    def _publish_progress(self, run: Run | None, state: str, message: str) -> None:
+        self._sent = (time.monotonic(), message)
+        s = run_record.progress_status(self.get_fully_qualified_name(), run, state, message)
+        self._pub_progress.publish(conversions.diagnostic_status(s.name, s.level, s.message,
+                                                                 s.values, s.hardware_id))
+
+    def _heartbeat(self) -> None:
+        """~/progress again while a run is quiet (homing, identifying): the node is alive."""
+        run = self._run
+        if run is not None and run.state not in FINAL and \
+                time.monotonic() - self._sent[0] >= PROGRESS_HEARTBEAT:
+            self._publish_progress(run, run.state, self._sent[1])
+
+    # -- API for calibrate --once and tests ------------------------------------------------------
+    def start(self, kind: str = 'calibration',
+              interrupted: Callable[[], bool] | None = None) -> tuple[bool, str] | None:
+        """Start a calibration (or a 'repeatability' run) as ``~/start`` would (from a thread
+        other than the executor's); (accepted, message) once the checks before motion are
+        done, or None if ``interrupted()`` became true first (the run goes on: cancel it)."""
+        run, reason = self._begin(kind)
+        if run is None:
+            return False, reason
+        while not self._prepared_event.wait(0.1):
+            if interrupted is not None and interrupted():
+                return None
+        return run.answer
+
+    def cancel(self) -> tuple[bool, str]:
+        res = self._on_cancel(Trigger.Request(), Trigger.Response())
+        return res.success, res.message
+
+    @property
+    def running(self) -> bool:
+        return self._run is not None
+
+    @property
+    def corrected_pose_topic(self) -> str:
+        return self.rig.corrected_pose_topic
+
+    def wait_for_rig(self, timeout: float) -> str | None:
+        """Wait until the driver's and interferometer's services are up; what is missing."""
+        return self.rig.wait_for_services(timeout)
+
+    def wait_progress(self, timeout: float) -> None:
+        """Block until something changed (a message, a point) or timeout s passed."""
+        with self._cond:
+            self._cond.wait(timeout)
+
+    def wait_idle(self, timeout: float) -> bool:
+        """Wait until no run is going on; False on timeout."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self._run is not None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(left)
+        return True
+
+    def progress(self) -> tuple[str, int, int, float]:
+        run = self._run or self._last_run
+        return (IDLE, 0, 0, 0.0) if run is None else (run.state, run.point, run.total, run.eta)
+
+    def last_result(self) -> dict | None:
+        run = self._last_run
+        return None if run is None else run.result.get('_final')
+
+    def destroy_node(self) -> None:
+        run = self._run
+        if run is not None:
+            run.request_cancel()
+            self.rig.wake()
+            if self._thread is not None:
+                self._thread.join(10.0)
+        shutdown = getattr(self.rig, 'shutdown', None)   # the tests' fake rigs have none
+        if shutdown is not None:
+            shutdown()
+        super().destroy_node()

@@ -1,0 +1,1 @@
+"""A calibration run: its procedure, states, progress record, adoption and results."""

@@ -1,0 +1,1 @@
+"""The robot controller: motors, homing, trajectories, the calibration it runs on."""

@@ -1,0 +1,1 @@
+"""The hardware seams: motor and sensor backends, and the CiA 402 drive backend."""

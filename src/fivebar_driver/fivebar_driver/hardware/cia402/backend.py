@@ -1,0 +1,708 @@
+"""The CANopen CiA 402 motor backend: two servo drives on a CAN bus behind ``MotorBackend``.
+
+The ``canopen`` package does the CANopen framing (SDO, PDO, NMT, SYNC, EMCY, heartbeat) over a
+python-can bus (``socketcan`` for real drives, ``virtual`` for the simulated ones of
+``sim_cia402``, in this process). No rclpy here; the CiA 402 rules are ``cia402_protocol``'s.
+
+Motion runs in cyclic synchronous position mode (CSP, mode 8) with one SYNC per control cycle:
+the controller already samples each move as synchronised trapezoid setpoints, one per cycle, so
+the backend sends both drives their setpoint (RPDO), then one SYNC at which both apply it
+together and answer with their position (TPDO), which that cycle's ``read`` returns. The two
+axes therefore move in step, a move ends on its commanded count in the same cycle as with the
+simulated motors, and the joint states of a cycle are the drives' answer to its SYNC. Profile
+position (mode 1) would hand each drive a target and let it plan its own ramp: the two axes
+would no longer follow one joint-space line, which the controller's path checks assume.
+``sync_period`` > 0 instead has the CAN interface send SYNC at that fixed period (on SocketCAN
+the kernel's broadcast manager: no Python jitter); setpoints then go out as the loop makes them
+and a cycle reads the latest TPDO. The drives' communication cycle period (0x1006) is written
+as the period a cycle stands for (``time_scale`` / ``publish_rate``; 1 / publish_rate with
+real drives, which run at time_scale 1).
+
+Homing is the drive's own homing mode (mode 6) with a home-switch-plus-index method (3-6,
+``homing_method``; 4 is the paper's: the switch, then the next index). The statusword's homing
+bits tell its progress (bit 12 attained, bit 13 error, bit 10 target reached); the switch-to-
+index distance the index-slip check needs comes from the drive's object 0x2100 where its EDS
+has one (NaN otherwise). Faults (statusword bit 3, EMCY, a homing error, a heartbeat missing for
+``heartbeat_timeout``, a drive that left OPERATIONAL or rebooted) latch a one-line ``fault`` on
+the state; a fault quick-stops the other drive; motion is refused until ``reset_fault``.
+
+Home offset: 0x607C = 0, or with ``write_home_offset`` the adopted home_position in counts
+(``adopt_home``, stored with 0x1010), so that the drive's own homing reports the calibrated
+angle. The backend subtracts the 0x607C in effect at the last homing from position actual (and
+adds it to targets): ``MotorState.counts`` count from the home index either way, and the driver's
+joint angles do not change with the setting.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import can
+import canopen
+import numpy as np
+from canopen.emcy import EmcyError
+from canopen.nmt import NmtError
+from canopen.sdo import SdoAbortedError, SdoCommunicationError
+
+from fivebar_driver.hardware.backend import BackendConfig, BackendError, MotorCommand, MotorState
+from fivebar_driver.hardware.cia402 import protocol as p402
+from fivebar_driver.sim.profiles import share_directories
+from fivebar_interfaces_py.contract.names import JOINT_NAMES
+
+# canopen and python-can log what goes wrong (an SDO abort, a callback's error) and, where the
+# application configured no logging, Python prints that on stderr; this backend reports every
+# such failure itself, as one line, so theirs stay quiet unless a handler is configured.
+for _library in ('canopen', 'can'):
+    logging.getLogger(_library).addHandler(logging.NullHandler())
+
+#: The PDO layout the backend maps at start: RPDO/TPDO number -> objects.
+RPDO_LAYOUT = {1: (p402.CONTROLWORD, p402.MODES, p402.TARGET_POSITION),
+               2: (p402.VELOCITY_OFFSET,)}
+TPDO_LAYOUT = {1: (p402.STATUSWORD, p402.MODES_DISPLAY, p402.POSITION_ACTUAL),
+               2: (p402.VELOCITY_ACTUAL,)}
+PDO_NOT_VALID = 1 << 31
+EDS_NAME = 'fivebar_cia402.eds'   # share/fivebar_driver/config/
+ENABLE_TIMEOUT = 0.5              # s: the state machine walk by SDO
+#: s: how often the bus's receive thread looks up when idle (and so how long leaving takes)
+NOTIFIER_CYCLE = 0.1
+NOT_RESET = '; not reset: '
+NMT_STATE_TEXT = {0: 'boot-up', 4: 'STOPPED', 5: 'OPERATIONAL', 127: 'PRE-OPERATIONAL'}
+
+
+@dataclass(frozen=True)
+class Cia402Settings:
+    """What the ``cia402`` backend is told by the driver's parameters."""
+
+    interface: str = 'virtual'          # python-can interface
+    channel: str = 'can0'
+    node_ids: tuple[int, int] = (1, 2)
+    eds: str = ''                       # object dictionary of the drives (path)
+    homing_method: int = p402.PAPER_HOMING_METHOD
+    sync_period: float = 0.0            # s; 0 = one SYNC per control cycle
+    heartbeat_timeout: float = 0.5      # s
+    sdo_timeout: float = 0.3            # s per SDO request
+    pdo_timeout: float = 0.05           # s: how long a cycle waits for the drives' TPDOs
+    #: 0x607C = home_position (counts), stored with 0x1010; False: 0x607C = 0, not stored
+    write_home_offset: bool = False
+
+    @property
+    def bus_text(self) -> str:
+        return f'{self.interface} channel {self.channel!r}'
+
+
+class NoAnswer(BackendError):
+    """An SDO request that no node answered."""
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+class DriveAxis:
+    """One drive: its SDO set-up, the cyclic PDO image, and its latched fault."""
+
+    def __init__(self, network: canopen.Network, node_id: int, eds: str, name: str,
+                 settings: Cia402Settings, cond: threading.Condition):
+        try:
+            od = canopen.import_od(eds, node_id)
+        except Exception as exc:     # configparser's, KeyError, ValueError: an unreadable EDS
+            raise BackendError(f'eds_file {eds}: not a readable EDS ({type(exc).__name__}: '
+                               f'{_first_line(exc)})') from None
+        self.node = canopen.RemoteNode(node_id, od)
+        network.add_node(self.node)
+        self.node.sdo.RESPONSE_TIMEOUT = settings.sdo_timeout
+        self.id, self.settings, self.cond = node_id, settings, cond
+        self.label = f'{name} (node {node_id})'
+        self.units = p402.PositionUnits.from_objects((1, 1))
+        # what the next RPDOs carry
+        self.controlword, self.mode = p402.CW_ENABLE_OPERATION, p402.CYCLIC_SYNC_POSITION
+        self.target = self.velocity_offset = 0
+        # what the last TPDOs said
+        self.statusword = self.mode_display = self.position = self.velocity = 0
+        self.rx = [0, 0]
+        self.fault = ''
+        self.fault_code_pending = False
+        self.comm_lost = self.rebooted = self.expect_operational = False
+        self.last_heartbeat = -math.inf
+        self.phase, self.mark = '', 0                  # homing: '' arming starting done
+        # home offset, position units: what 0x607C holds (as written here), and what it held
+        # at the drive's last homing (position actual at the home index: the backend's zero)
+        self.home_offset = self.homed_offset = 0
+        self.home_counts = 0                           # 0x607C wanted, counts
+        od = self.node.object_dictionary
+        missing = [f'{"R" if t == "rx" else "T"}PDO{n}' for t, layout in
+                   (('rx', RPDO_LAYOUT), ('tx', TPDO_LAYOUT)) for n in layout
+                   if (0x1400 if t == 'rx' else 0x1800) + n - 1 not in od]
+        if missing:
+            raise BackendError(f'the EDS {eds} has no {", ".join(missing)} (needs 0x1400/0x1600 '
+                               'and 0x1800/0x1A00 for PDOs 1 and 2)')
+        self.node.tpdo[1].add_callback(self._on_status)
+        self.node.tpdo[2].add_callback(self._on_velocity)
+        self.node.emcy.add_callback(self._on_emcy)
+        self.node.nmt.add_heartbeat_callback(self._on_heartbeat)
+
+    @property
+    def received(self) -> int:
+        """TPDO pairs received so far."""
+        return min(self.rx)
+
+    # -- SDO -------------------------------------------------------------------------------------
+    def _sdo(self, what: str, index: int, sub: int | None, action: Callable[[], int | None]
+             ) -> int | None:
+        where = f'0x{index:04X}' + (f' sub {sub}' if sub is not None else '')
+        try:
+            return action()
+        except SdoCommunicationError:
+            raise NoAnswer(f'{self.label}: SDO {what} of {where} not answered within '
+                           f'{self.settings.sdo_timeout:g} s') from None
+        except SdoAbortedError as exc:
+            raise BackendError(f'{self.label}: SDO {what} of {where} refused: '
+                               f'{_first_line(exc)}') from None
+        except (can.CanError, OSError) as exc:
+            raise BackendError(f'{self.label}: SDO {what} of {where}: {_first_line(exc)}') \
+                from None
+
+    def _var(self, index: int, sub: int | None):
+        return self.node.sdo[index] if sub is None else self.node.sdo[index][sub]
+
+    def read(self, index: int, sub: int | None = None) -> int:
+        value = self._sdo('read', index, sub, lambda: self._var(index, sub).raw)
+        assert value is not None
+        return int(value)
+
+    def write(self, index: int, value: int, sub: int | None = None, what: str = '') -> None:
+        def do() -> None:
+            self._var(index, sub).raw = int(value)
+        self._sdo(f'write {what or value}', index, sub, do)
+
+    def has(self, index: int) -> bool:
+        return index in self.node.object_dictionary
+
+    # -- start-up --------------------------------------------------------------------------------
+    def probe(self) -> None:
+        """Is a CiA 402 drive answering at this node id? (NoAnswer / BackendError if not.)"""
+        device = self.read(p402.DEVICE_TYPE)
+        if device & 0xFFFF != p402.PROFILE_402:
+            raise BackendError(f'{self.label} is not a CiA 402 drive: device type 0x{device:08X} '
+                               '(0x1000; check node_ids)')
+        if self.has(p402.SUPPORTED_MODES):
+            modes = self.read(p402.SUPPORTED_MODES)
+            for mode, name in ((p402.HOMING, 'homing'), (p402.CYCLIC_SYNC_POSITION,
+                                                        'cyclic synchronous position')):
+                if not modes & p402.MODE_SUPPORT_BIT[mode]:
+                    raise BackendError(f'{self.label} does not support {name} mode (0x6502 = '
+                                       f'0x{modes:08X})')
+
+    def _pair(self, index: int) -> tuple[int, int] | None:
+        return (self.read(index, 1), self.read(index, 2)) if self.has(index) else None
+
+    def setup(self, config: BackendConfig) -> None:
+        """Units, homing, heartbeat and the PDO layout (then ``start``)."""
+        encoder = self._pair(p402.ENCODER_RESOLUTION) or (config.counts_per_revolution, 1)
+        try:
+            self.units = p402.PositionUnits.from_objects(
+                encoder, self._pair(p402.GEAR_RATIO) or (1, 1), self._pair(p402.FEED_CONSTANT))
+        except ValueError as exc:
+            raise BackendError(f'{self.label}: {exc}') from None
+        inc = self.units.increments_per_revolution
+        if inc != config.counts_per_revolution:
+            raise BackendError(f'{self.label}: its encoder gives {float(inc):g} increments per '
+                               f'revolution (0x608F, 0x6091), counts_per_revolution is '
+                               f'{config.counts_per_revolution}')
+        s = self.settings
+        speed = int(self.units.to_units(config.homing_velocity))
+        self.write(p402.HOMING_METHOD, s.homing_method, what=f'homing_method {s.homing_method}')
+        self.write(p402.HOMING_SPEEDS, speed, 1)
+        self.write(p402.HOMING_SPEEDS, speed, 2)
+        self.write(p402.HOMING_ACCELERATION, int(self.units.to_units(config.homing_acceleration)))
+        if s.write_home_offset:
+            self.set_home_offset(self.units.of_counts(self.home_counts,
+                                                      config.counts_per_revolution))
+        else:
+            self.write(p402.HOME_OFFSET, 0)
+            self.home_offset = 0
+        self.write(p402.HEARTBEAT_TIME, max(1, round(s.heartbeat_timeout * 250.0)))
+        if s.sync_period > 0:
+            self.write(p402.COMM_CYCLE_PERIOD, round(s.sync_period * 1e6))
+        self._map_pdos()
+
+    def set_home_offset(self, value: int) -> int:
+        """0x607C = ``value`` (position units), stored (0x1010 sub 1 'save'); the value before.
+
+        Unchanged: nothing written, nothing stored. A refused store (BackendError, one line)
+        writes the previous value back first: the drive then holds what it held.
+        """
+        previous = self.read(p402.HOME_OFFSET)
+        if previous == value:
+            self.home_offset = value
+            return previous
+        self.write(p402.HOME_OFFSET, value, what=f'home offset {value}')
+        try:
+            self.write(p402.STORE_PARAMETERS, p402.SAVE_SIGNATURE, 1, 'save')
+        except BackendError as exc:
+            try:
+                self.write(p402.HOME_OFFSET, previous, what=f'home offset {previous}')
+            except BackendError as undo:
+                raise BackendError(f'{exc}; 0x607C not set back to {previous}: '
+                                   f'{str(undo).removeprefix(f"{self.label}: ")}') from None
+            raise BackendError(f'{exc}; 0x607C set back to {previous}') from None
+        self.home_offset = value
+        return previous
+
+    def _map_pdos(self) -> None:
+        for pdos, layout in ((self.node.rpdo, RPDO_LAYOUT), (self.node.tpdo, TPDO_LAYOUT)):
+            for n, pdo in (pdos.map or {}).items():
+                if n not in layout:
+                    cob = self.read(pdo.com_record.od.index, 1)
+                    self.write(pdo.com_record.od.index, cob | PDO_NOT_VALID, 1, 'PDO off')
+                    continue
+                pdo.clear()
+                for index in layout[n]:
+                    pdo.add_variable(index)
+                pdo.cob_id, pdo.trans_type, pdo.enabled = pdo.predefined_cob_id, 1, True
+                self._sdo('write', pdo.map_array.od.index, None, pdo.save)
+
+    def start(self) -> None:
+        """NMT start: the PDOs run from now on."""
+        self.node.nmt.state = 'OPERATIONAL'
+
+    def wait_operational(self) -> None:
+        """Until the heartbeat says OPERATIONAL (BackendError if it does not in time)."""
+        deadline = time.monotonic() + self.settings.heartbeat_timeout + 0.25
+        state = ''
+        while state != 'OPERATIONAL':
+            left = deadline - time.monotonic()
+            try:
+                state = self.node.nmt.wait_for_heartbeat(max(left, 0.0))
+            except NmtError:
+                raise BackendError(f'{self.label}: no heartbeat in OPERATIONAL within '
+                                   f'{self.settings.heartbeat_timeout + 0.25:g} s of the NMT '
+                                   f'start (last state {state or "none"})') from None
+            if left <= 0 and state != 'OPERATIONAL':
+                raise BackendError(f'{self.label}: still {state} after the NMT start')
+        self.last_heartbeat = time.monotonic()
+        self.expect_operational, self.rebooted, self.comm_lost = True, False, False
+
+    def enable(self) -> None:
+        """Hold where it stands in CSP and walk the state machine to OPERATION ENABLED (SDO)."""
+        self.position = self.target = self.read(p402.POSITION_ACTUAL)
+        self.write(p402.TARGET_POSITION, self.target)
+        self.write(p402.MODES, p402.CYCLIC_SYNC_POSITION)
+        self.mode, self.controlword, self.velocity_offset = p402.CYCLIC_SYNC_POSITION, \
+            p402.CW_ENABLE_OPERATION, 0
+        deadline, last = time.monotonic() + ENABLE_TIMEOUT, -1
+        while True:
+            state = p402.decode_state(self.read(p402.STATUSWORD))
+            if state is p402.State.OPERATION_ENABLED:
+                return
+            if time.monotonic() > deadline:
+                raise BackendError(f'{self.label}: does not reach OPERATION ENABLED within '
+                                   f'{ENABLE_TIMEOUT:g} s (still {state.text})')
+            cw = p402.TOWARDS_ENABLED[state]
+            if cw is None:
+                continue
+            if cw == p402.CW_FAULT_RESET and last == cw:
+                self.write(p402.CONTROLWORD, p402.CW_DISABLE_VOLTAGE)   # for a rising edge
+            self.write(p402.CONTROLWORD, cw)
+            last = cw
+
+    # -- cyclic ----------------------------------------------------------------------------------
+    def transmit(self) -> None:
+        """Send the RPDO image (the drive applies it at the next SYNC)."""
+        rpdo1, rpdo2 = self.node.rpdo[1], self.node.rpdo[2]
+        for var, value in zip(rpdo1.map, (self.controlword, self.mode, self.target),
+                              strict=True):
+            var.raw = value
+        rpdo2.map[0].raw = self.velocity_offset
+        rpdo1.transmit()
+        rpdo2.transmit()
+
+    def hold(self, controlword: int = p402.CW_ENABLE_OPERATION) -> None:
+        """Stay where the drive is, in CSP (ends homing: homing-start bit low)."""
+        self.mode, self.target, self.velocity_offset = p402.CYCLIC_SYNC_POSITION, \
+            self.position, 0
+        self.controlword, self.phase = controlword, ''
+
+    def _on_status(self, pdo) -> None:
+        sw, mode, position = (int(v.raw) for v in pdo.map)
+        with self.cond:
+            self.statusword, self.mode_display, self.position = sw, mode, position
+            self.rx[0] += 1
+            if sw & p402.SW_FAULT and not self.fault:
+                self.fault = f'{self.label}: drive fault (statusword 0x{sw:04X})'
+                self.fault_code_pending = True
+            self.cond.notify_all()
+
+    def _on_velocity(self, pdo) -> None:
+        with self.cond:
+            self.velocity = int(pdo.map[0].raw)
+            self.rx[1] += 1
+            self.cond.notify_all()
+
+    def _on_emcy(self, entry: EmcyError) -> None:
+        if entry.code & 0xFF00 == 0:
+            return                     # error reset: the fault stays latched until reset_fault
+        self.latch(f'{self.label}: EMCY 0x{entry.code:04X} {entry.get_desc() or "error"} '
+                   f'(error register 0x{entry.register:02X})')
+
+    def _on_heartbeat(self, state: int) -> None:
+        self.last_heartbeat = time.monotonic()
+        if state == 0 and self.expect_operational:
+            self.rebooted = True
+            self.latch(f'{self.label}: the drive rebooted (boot-up message): its counter zero '
+                       'is lost, home again after the fault reset')
+        elif self.expect_operational and state != 5:
+            self.latch(f'{self.label}: left OPERATIONAL (NMT state '
+                       f'{NMT_STATE_TEXT.get(state, state)})')
+
+    def latch(self, fault: str) -> None:
+        with self.cond:
+            if not self.fault:
+                self.fault = fault
+            self.cond.notify_all()
+
+    def check(self, now: float) -> None:
+        """Heartbeat and the error code of a new drive fault (main thread)."""
+        if self.expect_operational and not self.comm_lost and \
+                now - self.last_heartbeat > self.settings.heartbeat_timeout:
+            self.comm_lost = True
+            self.latch(f'{self.label}: heartbeat lost: none for {now - self.last_heartbeat:.2f} '
+                       f's (heartbeat_timeout {self.settings.heartbeat_timeout:g} s)')
+        if self.fault_code_pending and self.has(p402.ERROR_CODE):
+            self.fault_code_pending = False
+            try:
+                code = self.read(p402.ERROR_CODE)
+            except BackendError:
+                return
+            with self.cond:
+                if code and 'EMCY' not in self.fault:
+                    self.fault += f', error code 0x{code:04X}'
+
+    def reset(self, config: BackendConfig) -> None:
+        """Clear the latched fault where the drive allows it; else keep it, with the reason."""
+        cause = self.fault.split(NOT_RESET)[0]
+        try:
+            self._reset(config)
+        except BackendError as exc:
+            reason = str(exc).removeprefix(f'{self.label}: ')
+            with self.cond:
+                self.fault = f'{cause}{NOT_RESET}{reason}' if cause else str(exc)
+
+    def _reset(self, config: BackendConfig) -> None:
+        if self.comm_lost and time.monotonic() - self.last_heartbeat > \
+                self.settings.heartbeat_timeout:
+            raise BackendError('still no heartbeat')
+        again = self.rebooted or self.comm_lost
+        with self.cond:
+            self.fault, self.fault_code_pending = '', False
+            self.expect_operational = not again   # until the NMT start below
+        if again:
+            self.setup(config)          # a rebooted drive lost its PDO layout and settings
+            self.start()
+            self.wait_operational()
+        self.enable()
+
+
+class Cia402Backend:
+    """Two CiA 402 drives (motor_1, motor_2) on one CAN bus: the driver's ``MotorBackend``."""
+
+    def __init__(self, settings: Cia402Settings):
+        self.settings = settings
+        self.config = BackendConfig()
+        self.network: canopen.Network | None = None
+        self.axes: list[DriveAxis] = []
+        self._cond = threading.Condition()
+        self._active = self._homing = self._homed = False
+        self._inactive_write = False
+        self._cycle_us: int | None = None
+        self._switch_to_index = np.full(2, np.nan)
+        #: home_position (rad) whose counts 0x607C holds (``write_home_offset``)
+        self.home_position: tuple[float, ...] = (0.0, 0.0)
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    def configure(self, config: BackendConfig) -> None:
+        """Open the bus, find both drives, set them up, NMT OPERATIONAL (BackendError if not)."""
+        self.config = config
+        s = self.settings
+        self.network = canopen.Network()
+        self.network.NOTIFIER_CYCLE = NOTIFIER_CYCLE
+        try:
+            self.network.connect(interface=s.interface, channel=s.channel)
+        except (can.CanError, OSError, ValueError, ImportError) as exc:
+            self.network = None
+            raise BackendError(f'cannot open CAN {s.bus_text}: {_first_line(exc)}') from None
+        self.axes = [DriveAxis(self.network, int(n), s.eds, name, s, self._cond)
+                     for n, name in zip(s.node_ids, JOINT_NAMES, strict=True)]
+        counts = self._home_counts(self.home_position)
+        for axis, c in zip(self.axes, counts, strict=True):
+            axis.home_counts = c
+        for axis in self.axes:
+            try:
+                axis.probe()
+            except NoAnswer:
+                raise BackendError(self._no_answer(axis)) from None
+        for axis in self.axes:
+            axis.setup(config)
+        for axis in self.axes:
+            axis.start()
+        for axis in self.axes:
+            axis.wait_operational()
+        self._cycle_us = None
+
+    def _home_counts(self, home: Sequence[float]) -> list[int]:
+        if not self.settings.write_home_offset:
+            return [0, 0]
+        try:
+            return [p402.home_offset_counts(float(a), self.config.counts_per_revolution)
+                    for a in home]
+        except ValueError as exc:
+            raise BackendError(str(exc)) from None
+
+    def adopt_home(self, home: Sequence[float]) -> None:
+        """The driver adopts ``home`` (rad): with ``write_home_offset``, 0x607C of each drive =
+        its counts, stored; effective from the next homing. BackendError (one line) where a
+        drive refuses: every drive then holds the 0x607C it held (written back, stored)."""
+        if not self.settings.write_home_offset:
+            return
+        counts = self._home_counts(home)
+        cpr = self.config.counts_per_revolution
+        done: list[tuple[DriveAxis, int]] = []
+        for axis, c in zip(self.axes, counts, strict=True):
+            try:
+                done.append((axis, axis.set_home_offset(axis.units.of_counts(c, cpr))))
+            except BackendError as exc:
+                undo = []
+                for ok, previous in done:
+                    try:
+                        ok.set_home_offset(previous)
+                    except BackendError as again:
+                        undo.append(str(again))
+                raise BackendError('; '.join([str(exc), *undo])) from None
+        for axis, c in zip(self.axes, counts, strict=True):
+            axis.home_counts = c
+        self.home_position = tuple(float(a) for a in home)
+
+    def _no_answer(self, axis: DriveAxis) -> str:
+        """Why a node does not answer: not there (a wrong node id) or SDO silent."""
+        assert self.network is not None
+        scanner = self.network.scanner
+        if axis.id in scanner.nodes:
+            return (f'{axis.label}: SDO timeout: node {axis.id} is on the bus (heard from it) '
+                    f'but does not answer SDO requests within {self.settings.sdo_timeout:g} s')
+        scanner.search()
+        time.sleep(self.settings.sdo_timeout)        # the answers to the search
+        heard = sorted(n for n in scanner.nodes if n != axis.id)
+        where = (f'the nodes that answer are {", ".join(map(str, heard))}: check node_ids'
+                 if heard else 'no node answers at all: check power, wiring, bitrate and '
+                 'termination')
+        return (f'{axis.label}: no CANopen node {axis.id} answers on {self.settings.bus_text} '
+                f'(SDO timeout {self.settings.sdo_timeout:g} s); {where}')
+
+    def activate(self) -> None:
+        for axis in self.axes:
+            axis.enable()
+        if self.settings.sync_period > 0 and self.network is not None:
+            self.network.sync.start(self.settings.sync_period)
+        self._active, self._inactive_write = True, False
+
+    def deactivate(self) -> None:
+        """Stop: abort homing, hold, power stages off (shutdown)."""
+        was, self._active, self._homing = self._active, False, False
+        if self.network is not None and self.settings.sync_period > 0:
+            self.network.sync.stop()
+        for axis in self.axes if was else ():
+            if axis.comm_lost:
+                continue
+            try:
+                axis.write(p402.CONTROLWORD, p402.CW_SHUTDOWN)
+            except BackendError:
+                pass                         # a drive already gone: nothing to switch off
+
+    def close(self) -> None:
+        """Leave the bus (after deactivate)."""
+        if self.network is not None:
+            self.network.disconnect()
+            self.network = None
+
+    @property
+    def step(self) -> float:
+        return 2.0 * math.pi / self.config.counts_per_revolution
+
+    # -- cyclic interface ------------------------------------------------------------------------
+    def write(self, command: MotorCommand) -> None:
+        if not self._active:
+            self._inactive_write = True
+            return
+        if command.reset_fault:
+            self._reset()
+            return
+        if self._faulted():
+            return                       # nothing moves until the fault is reset
+        if command.abort_homing:
+            for axis in self.axes:
+                axis.hold()
+            self._homing = False
+        if command.home:
+            for axis in self.axes:
+                axis.mode, axis.controlword = p402.HOMING, p402.CW_ENABLE_OPERATION
+                axis.phase, axis.mark = 'arming', axis.received
+            self._homing, self._homed = True, False
+            return
+        if command.position is not None and not self._homing:
+            velocity = np.zeros(2) if command.velocity is None else command.velocity
+            for axis, q, v in zip(self.axes, command.position, velocity, strict=True):
+                axis.mode = p402.CYCLIC_SYNC_POSITION
+                axis.target = int(axis.units.to_units(q)) + axis.homed_offset
+                axis.velocity_offset = int(axis.units.to_units(v))
+
+    def read(self, period: float) -> MotorState:
+        """One bus cycle of ``period`` s (RPDOs, SYNC, the TPDO answers); 0: no cycle."""
+        if self._active and period > 0:
+            self._cycle(period)
+        now = time.monotonic()
+        for axis in self.axes:
+            axis.check(now)
+        done = self._homing_progress()
+        if self._faulted():
+            self._fault_reaction()
+        cpr = self.config.counts_per_revolution
+        with self._cond:
+            # counts from the home index: position actual there is the home offset
+            counts = np.array([int(a.units.to_counts(a.position - a.homed_offset, cpr))
+                               for a in self.axes], dtype=np.int64)
+            velocity = np.array([float(a.units.to_rad(a.velocity)) for a in self.axes])
+        return MotorState(counts=counts, velocity=velocity, homing=self._homing,
+                          homed=self._homed, homing_done=done,
+                          switch_to_index=self._switch_to_index.copy(), fault=self.fault)
+
+    @property
+    def fault(self) -> str:
+        faults = '; '.join(a.fault for a in self.axes if a.fault)
+        return faults or ('backend not active' if self._inactive_write else '')
+
+    def _faulted(self) -> bool:
+        return any(a.fault for a in self.axes)
+
+    def _cycle(self, period: float) -> None:
+        lockstep = self.settings.sync_period <= 0
+        us = round(period * 1e6)
+        if lockstep and us != self._cycle_us:
+            for axis in self.axes:
+                if not axis.comm_lost:
+                    self._guard(axis, functools.partial(axis.write, p402.COMM_CYCLE_PERIOD, us))
+            self._cycle_us = us
+        live = [a for a in self.axes if not a.comm_lost]
+        marks = [a.received for a in live]
+        for axis in live:
+            self._guard(axis, axis.transmit)
+        if lockstep and live:
+            assert self.network is not None
+            self.network.sync.transmit()
+            with self._cond:
+                self._cond.wait_for(lambda: all(a.received > m for a, m in
+                                                zip(live, marks, strict=True)),
+                                    self.settings.pdo_timeout)
+
+    def _guard(self, axis: DriveAxis, action: Callable[[], None]) -> None:
+        try:
+            action()
+        except BackendError as exc:
+            axis.latch(str(exc))
+        except (can.CanError, OSError) as exc:
+            axis.latch(f'{axis.label}: {_first_line(exc)}')
+
+    def _homing_progress(self) -> bool:
+        """Advance homing by the last TPDOs; True in the cycle both drives finished."""
+        if not self._homing:
+            return False
+        for axis in self.axes:
+            fresh = axis.received >= axis.mark + 2      # answers a SYNC after the last step
+            if axis.phase == 'arming' and fresh and axis.mode_display == p402.HOMING:
+                axis.controlword |= p402.CW_HOMING_START
+                axis.phase, axis.mark = 'starting', axis.received
+            elif axis.phase == 'starting' and fresh:
+                status = p402.homing_status(axis.statusword)
+                if status == 'error':
+                    axis.latch(f'{axis.label}: homing error (statusword 0x{axis.statusword:04X}'
+                               f', homing method {self.settings.homing_method}): home switch '
+                               'and index pulse not found')
+                elif status == 'completed':
+                    axis.phase = 'done'
+        if self._faulted() or not all(a.phase == 'done' for a in self.axes):
+            return False
+        self._switch_to_index = np.array([self._switch_distance(a) for a in self.axes])
+        for axis in self.axes:
+            axis.hold()
+            axis.homed_offset = axis.home_offset      # the drive zeroed on it, at the index
+        self._homing, self._homed = False, True
+        return True
+
+    def _switch_distance(self, axis: DriveAxis) -> float:
+        if not axis.has(p402.SWITCH_TO_INDEX):
+            return math.nan
+        try:
+            return float(axis.units.to_rad(axis.read(p402.SWITCH_TO_INDEX)))
+        except BackendError:
+            return math.nan
+
+    def _fault_reaction(self) -> None:
+        """A faulted drive stops by itself; the others quick-stop, homing ends."""
+        self._homing = False
+        for axis in self.axes:
+            if not axis.fault and axis.controlword != p402.CW_QUICK_STOP:
+                axis.hold(p402.CW_QUICK_STOP)
+            axis.phase = ''
+
+    def _reset(self) -> None:
+        if not self._faulted():
+            return
+        rebooted = any(a.rebooted for a in self.axes)
+        for axis in self.axes:
+            if axis.rebooted:
+                axis.homed_offset = 0        # its homing is lost with its counter
+            axis.reset(self.config)
+        self._cycle_us = None            # a rebooted drive forgot its cycle period
+        if rebooted:
+            self._homed = False
+            self._switch_to_index = np.full(2, np.nan)
+
+
+def find_eds(name: str) -> str:
+    """The EDS file: ``name`` as a path, or the packaged one for '' (BackendError if none)."""
+    if name:
+        if not Path(name).expanduser().is_file():
+            raise BackendError(f'eds_file {name} not found')
+        return str(Path(name).expanduser())
+    candidates = [d / 'config' / EDS_NAME for d in share_directories()]
+    # a source checkout: <root>/src/fivebar_driver/fivebar_driver/cia402.py
+    candidates.append(Path(__file__).resolve().parents[1] / 'config' / EDS_NAME)
+    for path in candidates:
+        if path.is_file():
+            return str(path)
+    raise BackendError(f'the packaged {EDS_NAME} is not installed (looked in '
+                       f'{", ".join(str(c.parent) for c in candidates)}): give eds_file')
+
+
+def settings_from(interface: str, channel: str, node_ids: Sequence[int], eds: str,
+                  homing_method: int, sync_period: float, heartbeat_timeout: float,
+                  write_home_offset: bool = False) -> Cia402Settings:
+    """Checked settings (BackendError with one line if they are wrong)."""
+    if interface not in ('virtual', 'socketcan'):
+        raise BackendError(f"can_interface must be 'virtual' or 'socketcan', got {interface!r}")
+    ids = [int(n) for n in node_ids]
+    if len(ids) != 2 or len(set(ids)) != 2 or not all(1 <= n <= 127 for n in ids):
+        raise BackendError(f'node_ids must be two different CANopen node ids 1..127, got {ids}')
+    if homing_method not in p402.HOMING_METHODS:
+        raise BackendError(f'homing_method must be one of 3, 4, 5, 6 (home switch and index '
+                           f'pulse), got {homing_method}')
+    return Cia402Settings(interface, channel, (ids[0], ids[1]), eds, int(homing_method),
+                          float(sync_period), float(heartbeat_timeout),
+                          write_home_offset=bool(write_home_offset))

@@ -1,0 +1,1 @@
+"""The driver and interferometer nodes (ROS wiring only)."""

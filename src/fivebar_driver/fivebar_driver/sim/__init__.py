@@ -1,0 +1,1 @@
+"""The simulation: the plant and its errors, simulated motors, drives and interferometer."""

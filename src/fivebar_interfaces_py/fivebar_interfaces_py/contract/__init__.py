@@ -1,0 +1,1 @@
+"""The wire contract: names, QoS, message conversions, parameter specs."""

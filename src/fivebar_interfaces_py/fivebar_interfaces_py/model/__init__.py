@@ -1,0 +1,1 @@
+"""The robot model: five-bar kinematics and the measurement equation."""

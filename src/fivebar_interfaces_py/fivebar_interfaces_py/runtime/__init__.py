@@ -1,0 +1,1 @@
+"""rclpy helpers the nodes share: parameter declaration, the high-rate feed."""
