@@ -25,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'tests'))
 
 from fake_rig import FakeRig  # noqa: E402
 
+from fivebar_calibration import states  # noqa: E402
 from fivebar_calibration.rig import ports as port  # noqa: E402
 from fivebar_calibration.rig import rules  # noqa: E402
 from fivebar_calibration.sweep import sampling  # noqa: E402
@@ -72,7 +73,7 @@ class SimRig(FakeRig):
             if not busy():
                 return events
             events += self.advance(self.period)
-        raise port.RunError(f'timed out after {MOVE_LIMIT:g} s (simulated) waiting for {label}')
+        raise states.RunError(f'timed out after {MOVE_LIMIT:g} s (simulated) waiting for {label}')
 
     def true_point(self) -> np.ndarray:
         return self.backend.ground_truth()
@@ -81,10 +82,13 @@ class SimRig(FakeRig):
         self.controller.model = self.model()   # the driver runs on its parameters
         return self.controller.believed()
 
-    # -- RigPort (what is physical) ------------------------------------------------------------
-    def describe(self, waits: port.Waits) -> port.RigInfo:
-        return dataclasses.replace(super().describe(waits), time_scale=1.0, rate=self.rate,
+    # -- the ports' side (what is physical) ----------------------------------------------------
+    def describe_robot(self, waits: port.Waits) -> port.RobotInfo:
+        return dataclasses.replace(super().describe_robot(waits), time_scale=1.0,
                                    publish_rate=1.0 / self.period)
+
+    def describe_sensor(self, waits: port.Waits) -> port.SensorInfo:
+        return dataclasses.replace(super().describe_sensor(waits), rate=self.rate)
 
     def home(self) -> str:
         self._check()
@@ -93,11 +97,11 @@ class SimRig(FakeRig):
         self.controller.model = self.model()
         reason = self.controller.start_homing()
         if reason:
-            raise port.RunError(f'driver refused homing: {reason}')
+            raise states.RunError(f'driver refused homing: {reason}')
         events = self._run_until(lambda: self.controller.state == HOMING, 'homing')
         result = next((r for kind, r in events if kind == 'homed'), None)
         if result is None or not result.success:
-            raise port.RunError(result.message if result else 'homing did not finish')
+            raise states.RunError(result.message if result else 'homing did not finish')
         self.homed = True
         return result.message
 
@@ -126,22 +130,19 @@ class SimRig(FakeRig):
         else:
             reason = self.controller.move_joints(np.asarray(joints, dtype=float))
         if reason:
-            raise port.RunError(f'driver refused the move to {label}: refused: {reason}')
+            raise states.RunError(f'driver refused the move to {label}: refused: {reason}')
         self._run_until(lambda: self.controller.state == MOVING, label)
         self.log.append(f'move {label}')
         return self.believed()
 
-    def wait_at_rest(self, target, tol, timeout, label, period=0.0) -> np.ndarray:
+    def wait_at_rest(self, target, tol, timeout, label, period=0.0, settle=0.0) -> np.ndarray:
         self._check()
         self._check_geometry(label)
         q = self.believed()
         if target is not None and rules.rest_offset(q, target, period) > tol:
-            raise port.RunError(f'{label}: at {q} rad, not within {tol:g} rad of {target}')
+            raise states.RunError(f'{label}: at {q} rad, not within {tol:g} rad of {target}')
+        self.pause(settle)
         return q
-
-    def resting(self, target, tol) -> bool:
-        return self.controller.state != MOVING and \
-            bool(np.max(np.abs(self.believed() - target)) <= tol)
 
     def sample(self, spec: port.SampleSpec, deadline: float, label: str) -> sampling.Reading:
         """After ``spec.delay`` s of settling, readings of the true end point at the sensor's
@@ -159,7 +160,7 @@ class SimRig(FakeRig):
                          stamp_ns)
         reading, reason = _averaged(window)
         if reading is None:
-            raise port.RunError(f'no valid reading at {label}: {reason}')
+            raise states.RunError(f'no valid reading at {label}: {reason}')
         return reading
 
     def pause(self, seconds: float) -> None:
@@ -183,7 +184,8 @@ def run_procedure(rig: SimRig, settings, node: str) -> tuple:
     """One calibration run of the real procedure on ``rig`` with ``settings``
     (fivebar_calibration.run.settings.Settings), quiet: (run, its final result)."""
     from fivebar_calibration.output import persist
-    from fivebar_calibration.run.procedure import Procedure, Run
+    from fivebar_calibration.run.procedure import Procedure
+    from fivebar_calibration.run.progress import Run
     run = Run(settings, persist.utc_stamp(), persist.iso_now())
     Procedure(rig, run, node=node, progress=lambda *a: None,
               log=lambda level, text: None).run_all()

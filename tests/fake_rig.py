@@ -1,4 +1,4 @@
-"""An in-process rig for the procedure's tests: a ``RigPort`` without DDS.
+"""An in-process rig for the procedure's tests: a robot port and a sensor port without DDS.
 
 The robot is the shared kinematics with a true geometry the procedure never sees; the driver
 believes ``home`` and its model; the sensor measures the true end point (displacement from
@@ -22,14 +22,16 @@ and clears the record, as the driver does (``fivebar_driver.control.calibration_
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections import defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from fivebar_calibration import states
 from fivebar_calibration.rig import ports as port
 from fivebar_calibration.rig import rules
 from fivebar_calibration.sweep import sampling
@@ -109,6 +111,8 @@ class FakeRig:
         self.calls: dict[str, int] = defaultdict(int)
         self.log: list[str] = []       # what was done, in order
         self.opened = self.closed = 0
+        self.robot = FakeRobot(self)     # the ports a run is given (rig.ports.Rig)
+        self.sensor = FakeSensor(self)
 
     # -- test side -----------------------------------------------------------------------------
     def on(self, event: str, k: int, action: Callable[[FakeRig], None]) -> FakeRig:
@@ -176,9 +180,9 @@ class FakeRig:
 
     def _check(self) -> None:
         if self.waits.cancel.is_set():
-            raise port.CancelledError()
+            raise states.CancelledError()
 
-    # -- RigPort -------------------------------------------------------------------------------
+    # -- the rig's side of the ports (FakeRobot, FakeSensor) ------------------------------------
     def open(self, waits: port.Waits) -> None:
         self.waits = waits
         self.opened += 1
@@ -187,21 +191,25 @@ class FakeRig:
     def close(self) -> None:
         self.closed += 1
 
-    def describe(self, waits: port.Waits) -> port.RigInfo:
+    def describe_robot(self, waits: port.Waits) -> port.RobotInfo:
         self._check()
         self.event('describe')
         g = self.geometry
-        return port.RigInfo('/fake_driver', '/fake_interferometer',
-                            np.array(g[names.P_HOME_POSITION]), np.array(g[names.P_LINK_LENGTHS]),
-                            np.array(g[names.P_LINK_LENGTHS_EXTENDED]), self.nominal, self.model(),
-                            self.mode, margin=0.1, lower=[-0.5, 1.1416], upper=[2.0, 3.6416],
-                            step=STEP, time_scale=1e6, max_velocity=2.0, max_acceleration=20.0,
-                            rate=1e6, noise_sigma=[self.sigma, self.sigma], publish_rate=1e6,
-                            robot_id=self.robot_id, index_per_revolution=64,
-                            index_margin=INDEX_MARGIN, record=dict(self.record))
-
-    def check_free(self) -> None:
+        info = port.RobotInfo('/fake_driver', np.array(g[names.P_HOME_POSITION]),
+                              np.array(g[names.P_LINK_LENGTHS]),
+                              np.array(g[names.P_LINK_LENGTHS_EXTENDED]), self.nominal,
+                              self.model(), margin=0.1, lower=[-0.5, 1.1416],
+                              upper=[2.0, 3.6416], step=STEP, time_scale=1e6, max_velocity=2.0,
+                              max_acceleration=20.0, publish_rate=1e6, robot_id=self.robot_id,
+                              index_per_revolution=64, index_margin=INDEX_MARGIN,
+                              record=dict(self.record))
         self.event('check_free')
+        return info
+
+    def describe_sensor(self, waits: port.Waits) -> port.SensorInfo:
+        self._check()
+        return port.SensorInfo('/fake_interferometer', self.mode, rate=1e6,
+                               noise_sigma=[self.sigma, self.sigma])
 
     def home(self) -> str:
         self._check()
@@ -242,29 +250,31 @@ class FakeRig:
         self._check()
         self.check_faults(label)
         if not self.homed:
-            raise port.RunError(f'driver refused the move to {label}: refused: not homed')
+            raise states.RunError(f'driver refused the move to {label}: refused: not homed')
         self.event('move')
         model = self.model()
         if pose is not None:
             res = kinematics.inverse(np.asarray(pose, dtype=float), model, 0.0)
             if not res.ok:
-                raise port.RunError(f'driver refused the move to {label}: refused: out of reach')
+                raise states.RunError(f'driver refused the move to {label}: refused: out of reach')
             joints = res.values
         home = self.believed_home()
         self.dq = np.round((np.asarray(joints, dtype=float) - home) / STEP) * STEP
         self.log.append(f'move {label}')
         return home + self.dq
 
-    def wait_at_rest(self, target, tol, timeout, label, period=0.0) -> np.ndarray:
+    def wait_at_rest(self, target, tol, timeout, label, period=0.0, settle=0.0) -> np.ndarray:
         self._check()
         self._check_geometry(label)   # a broken beam is cleared by the zero that follows
         q = self.believed_home() + self.dq
         if target is not None and rules.rest_offset(q, target, period) > tol:
-            raise port.RunError(f'timed out after {timeout:g} s waiting for {label}')
+            raise states.RunError(f'timed out after {timeout:g} s waiting for {label}')
+        self.pause(settle)
         return q
 
-    def resting(self, target, tol) -> bool:
-        return bool(np.max(np.abs(self.believed_home() + self.dq - target)) <= tol)
+    def pause(self, seconds: float) -> None:
+        """Settling: no time passes in the fake (a simulated rig advances its plant)."""
+        self._check()
 
     def sample(self, spec: port.SampleSpec, deadline: float, label: str) -> sampling.Reading:
         self._check()
@@ -286,19 +296,19 @@ class FakeRig:
         try:
             return window.reading()
         except sampling.SamplingError as exc:
-            raise port.RunError(f'no valid reading at {label}: {exc}') from None
-
-    def pause(self, seconds: float) -> None:
-        self._check()
+            raise states.RunError(f'no valid reading at {label}: {exc}') from None
 
     def check_faults(self, label: str) -> None:
+        self.sensor_faults(label)
+        self._check_geometry(label)
+
+    def sensor_faults(self, label: str) -> None:
         values = {names.DIAG_BEAM: names.BEAM_OK if self.beam_ok else names.BEAM_INTERRUPTED,
                   names.DIAG_ZERO_EPOCH: str(self.epoch)}
         run_epoch = None if self.run_epoch is None else str(self.run_epoch)
         fault = rules.sensor_fault(False, values, run_epoch, label)
         if fault is not None:
             raise fault
-        self._check_geometry(label)
 
     def _check_geometry(self, label: str) -> None:
         fault = rules.geometry_fault(self.expected, self.geometry, '/fake_driver', label)
@@ -308,9 +318,6 @@ class FakeRig:
     def confirm_no_break(self) -> None:
         self._check()
         self.check_faults('the end of the measurements')
-
-    def expect_geometry(self, geometry) -> None:
-        self.expected = None if geometry is None else rules.geometry(geometry)
 
     def set_geometry(self, values) -> str | None:
         self.event('set_geometry')
@@ -351,9 +358,6 @@ class FakeRig:
         params = self.all_params()
         return {n: _drive_values(params[n]) for n in names_ if n in params}
 
-    def wait_geometry_shown(self, geometry) -> None:
-        self._check()
-
     def stop(self) -> None:
         self.log.append('stop')
 
@@ -379,11 +383,102 @@ class FakeRig:
                                values)
 
 
-def refuse(message: str, kind: type = port.RunError) -> Callable[[FakeRig], None]:
+class FakeRobot:
+    """``RobotPort`` of a ``FakeRig``: the driver's calls of the one simulated world."""
+
+    def __init__(self, rig: FakeRig) -> None:
+        self.rig = rig
+        self._depth = 0
+
+    @contextlib.contextmanager
+    def session(self, waits: port.Waits) -> Iterator[None]:
+        outer = self.rig.waits
+        self.rig.open(waits)
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+            if self._depth:
+                self.rig.waits = outer
+            else:
+                self.rig.close()
+
+    def describe(self, waits: port.Waits) -> port.RobotInfo:
+        return self.rig.describe_robot(waits)
+
+    def home(self) -> port.Homing:
+        answer = self.rig.home()
+        return port.Homing(answer, self.rig.switch_to_index(), self.rig.switch_to_home_index())
+
+    def move(self, joints, pose, expected, tol, deadline, label) -> np.ndarray:
+        return self.rig.move(joints, pose, expected, tol, deadline, label)
+
+    def wait_at_rest(self, target, tol, timeout, label, period=0.0, settle=0.0) -> np.ndarray:
+        return self.rig.wait_at_rest(target, tol, timeout, label, period, settle)
+
+    def stop(self) -> None:
+        self.rig.stop()
+
+    def check_faults(self, label: str) -> None:
+        self.rig._check_geometry(label)
+
+    def hold_geometry(self, geometry) -> None:
+        rig = self.rig
+        if geometry is None:
+            rig.expected = None
+            return
+        problem = rules.geometry_mismatch(geometry, rig.read_geometry(list(geometry)))
+        if problem:
+            raise states.RunError(f'the driver reports {problem}')
+        rig.expected = rules.geometry(geometry)
+
+    def set_geometry(self, values) -> str | None:
+        return self.rig.set_geometry(values)
+
+    def confirm_calibration(self) -> str | None:
+        return self.rig.confirm_calibration()
+
+
+class FakeSensor:
+    """``SensorPort`` of a ``FakeRig``: the interferometer's calls of the same world."""
+
+    def __init__(self, rig: FakeRig) -> None:
+        self.rig = rig
+
+    @contextlib.contextmanager
+    def session(self, waits: port.Waits) -> Iterator[None]:
+        yield
+
+    def describe(self, waits: port.Waits) -> port.SensorInfo:
+        return self.rig.describe_sensor(waits)
+
+    def zero(self) -> str | None:
+        return self.rig.zero()
+
+    def sample(self, spec: port.SampleSpec, deadline: float, label: str) -> sampling.Reading:
+        return self.rig.sample(spec, deadline, label)
+
+    def check_faults(self, label: str) -> None:
+        self.rig.sensor_faults(label)
+
+    def confirm_no_break(self) -> None:
+        self.rig._check()
+        self.rig.sensor_faults('the end of the measurements')
+
+    def rejected_messages(self) -> dict[str, int]:
+        return self.rig.rejected_messages()
+
+    def status(self) -> port.DiagStatus | None:
+        return self.rig.sensor_status()
+
+
+def refuse(message: str, kind: type = states.RunError) -> Callable[[FakeRig], None]:
     """A hook that raises ``kind(message)``."""
     def action(_rig: FakeRig) -> None:
         raise kind(message)
     return action
 
 
-__all__ = ['FakeHoming', 'FakeRig', 'PAPER_EXPERIMENT', 'PERIOD', 'refuse']
+__all__ = ['FakeHoming', 'FakeRig', 'FakeRobot', 'FakeSensor', 'PAPER_EXPERIMENT', 'PERIOD',
+           'refuse']

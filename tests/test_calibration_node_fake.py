@@ -14,8 +14,8 @@ from rclpy.parameter import Parameter
 from rosutil import ros_context
 from std_msgs.msg import String
 
-from fivebar_calibration.rig.ports import CANCELLED, DONE, FAILED
 from fivebar_calibration.ros.node import CalibrationNode
+from fivebar_calibration.states import CANCELLED, DONE, FAILED
 from fivebar_interfaces_py.contract import names, qos
 
 

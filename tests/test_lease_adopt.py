@@ -13,8 +13,8 @@ from fake_rig import PERIOD, FakeHoming, FakeRig, refuse
 from test_procedure import calibrate, settings
 
 from fivebar_calibration.output import persist
-from fivebar_calibration.rig.ports import CANCELLED, DONE, FAILED, VERIFYING, BeamBreakError
 from fivebar_calibration.run import record as run_record
+from fivebar_calibration.states import CANCELLED, DONE, FAILED, VERIFYING, BeamBreakError
 from fivebar_driver.control import index_slip
 from fivebar_interfaces_py.contract import names
 

@@ -3,6 +3,7 @@ cause is inside the procedure, and an interrupt in every state of a run."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import threading
 
@@ -11,7 +12,10 @@ import pytest
 from fake_rig import PAPER_EXPERIMENT, FakeRig, refuse
 
 from fivebar_calibration.output import persist
-from fivebar_calibration.rig.ports import (
+from fivebar_calibration.run import settings as cfg
+from fivebar_calibration.run.procedure import Procedure
+from fivebar_calibration.run.progress import Run
+from fivebar_calibration.states import (
     ADOPTING,
     CANCELLED,
     DONE,
@@ -20,8 +24,6 @@ from fivebar_calibration.rig.ports import (
     STATES,
     BeamBreakError,
 )
-from fivebar_calibration.run import settings as cfg
-from fivebar_calibration.run.procedure import Procedure, Run
 from fivebar_interfaces_py.contract import names
 
 NOMINAL_GEOMETRY = FakeRig().geometry
@@ -271,13 +273,14 @@ def test_progress_total_is_one_count_and_the_first_eta_counts_the_dwell_of_every
         tmp_path):
     rig = FakeRig()
     # a rig that samples at 500 Hz: 10 samples dwell 20 ms at each of the 24 measurements
-    rig_info = rig.describe
+    robot_info, sensor_info = rig.describe_robot, rig.describe_sensor
 
-    def slow_sensor(waits):
-        info = rig_info(waits)
-        info.rate, info.time_scale = 500.0, 10.0
+    def slow_robot(waits):
+        info = robot_info(waits)
+        info.time_scale = 10.0
         return info
-    rig.describe = slow_sensor
+    rig.describe_robot = slow_robot
+    rig.describe_sensor = lambda waits: dataclasses.replace(sensor_info(waits), rate=500.0)
     seen = []
 
     def probe(run):

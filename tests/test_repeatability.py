@@ -13,10 +13,10 @@ import pytest
 from fake_rig import PERIOD, FakeHoming, FakeRig
 
 from fivebar_calibration.output import persist
-from fivebar_calibration.rig.ports import CANCELLED, DONE, FAILED, PREPARING
 from fivebar_calibration.run import settings as cfg
-from fivebar_calibration.run.procedure import Run
+from fivebar_calibration.run.progress import Run
 from fivebar_calibration.run.repeatability import REPEATING, Repeatability
+from fivebar_calibration.states import CANCELLED, DONE, FAILED, PREPARING
 from fivebar_interfaces_py.model import kinematics
 
 N = 8
@@ -126,8 +126,8 @@ def test_cancel_during_the_homings_stops_the_robot_and_keeps_what_was_measured(t
 
 def test_an_excursion_past_the_joint_limits_is_refused_before_anything_moves(tmp_path):
     rig = FakeRig()
-    described = rig.describe
-    rig.describe = lambda waits: dataclasses.replace(described(waits), lower=[0.7, 2.2])
+    described = rig.describe_robot
+    rig.describe_robot = lambda waits: dataclasses.replace(described(waits), lower=[0.7, 2.2])
     run, result, _ = repeat(rig, settings(tmp_path, repeat_excursion=0.1))
     assert result['state'] == FAILED and 'joint limits' in result['message']
     assert not run.answer[0] and 'repeat_excursion' in run.answer[1]

@@ -25,7 +25,7 @@ from fivebar_calibration.formats.bag_write import BagRecorder
 from fivebar_calibration.formats.recording import BagTopics
 from fivebar_calibration.formats.sweep_csv import read_sweep
 from fivebar_calibration.output import persist
-from fivebar_calibration.rig.ports import CANCELLED, FAILED, SWEEPING
+from fivebar_calibration.states import CANCELLED, FAILED, SWEEPING
 from fivebar_calibration.sweep import sampling
 from fivebar_interfaces_py.model import kinematics as kin
 from fivebar_interfaces_py.model import measurement

@@ -24,9 +24,10 @@ from fivebar_calibration.formats.bag_write import BagRecorder
 from fivebar_calibration.formats.sweep_csv import COLUMNS, PRACTICE_COLUMNS, read_sweep
 from fivebar_calibration.identification import facade
 from fivebar_calibration.output import persist
-from fivebar_calibration.rig.ports import DONE, FAILED
 from fivebar_calibration.run import settings as cfg
-from fivebar_calibration.run.procedure import Procedure, Run
+from fivebar_calibration.run.procedure import Procedure
+from fivebar_calibration.run.progress import Run
+from fivebar_calibration.states import DONE, FAILED
 from fivebar_calibration.sweep import plan as sp
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics
@@ -163,8 +164,8 @@ def test_a_pre_travel_outside_the_joint_limits_is_refused_before_motion(tmp_path
     highest = float(plan.joint_targets(kinematics.NOMINAL.home)[:, 0].max())
 
     class Tight(PracticeRig):   # every point inside the limits, a pre-travel of 0.05 not
-        def describe(self, waits):
-            info = super().describe(waits)
+        def describe_robot(self, waits):
+            info = super().describe_robot(waits)
             info.upper = [highest + 0.02, 3.6416]
             return info
     rig = Tight()

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fivebar_calibration.rig.ports import CANCELLED, DONE, FAILED, STATES
+from fivebar_calibration.states import CANCELLED, DONE, FAILED, STATES
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NOT_FOUND, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 FINAL_STATES = (DONE, FAILED, CANCELLED)

@@ -1,22 +1,29 @@
-"""The one interface between the calibration procedure and a robot with its sensor.
+"""The two ports between a run and the rig: the robot (``RobotPort``) and its sensor
+(``SensorPort``).
 
-Pure Python (no rclpy). ``procedure.Procedure`` talks to the robot only through ``RigPort``:
-``ros_rig.RosRig`` implements it over the driver's and interferometer's topics, services and
-parameters (docs/CONTRACT.md), ``tests/fake_rig.py`` in-process for tests. Every call blocks
-the run's thread; a wait raises ``CancelledError`` as soon as the run's cancel event is set and
-``RunError`` (one line) when the rig does not do what was asked in time.
+Pure Python (no rclpy). ``run.procedure.Procedure`` and ``run.repeatability.Repeatability``
+reach the rig only through a ``Rig``, a robot port and a sensor port: ``ros.robot.RosRobot``
+and ``ros.sensor.RosSensor`` implement them over the driver's and the sensor's topics,
+services and parameters (docs/CONTRACT.md), ``tests/fake_rig.py`` in-process for tests. A new
+sensor (a camera) implements ``SensorPort`` alone; a new driver ``RobotPort`` alone. Every call
+blocks the run's thread; a wait raises ``CancelledError`` as soon as the run's cancel event is
+set and ``RunError`` (one line) when the rig does not do what was asked in time
+(``fivebar_calibration.states``).
 
-What crosses the seam is plain data: numpy arrays in SI units (rad, m), ``RigInfo`` (what the
-rig reports about itself before anything moves), ``sampling.Reading`` (an averaged sensor
-reading with the raw samples and stamps it was made of) and ``DiagStatus`` (a
-sensor's diagnostics as last seen). The procedure never learns how a rig is reached.
+What crosses the seam is plain data: numpy arrays in SI units (rad, m), ``RobotInfo`` and
+``SensorInfo`` (what each reports about itself before anything moves; ``RigInfo`` is both, as
+a run records them), ``Homing`` (a homing's answer and switch-to-index distances),
+``sampling.Reading`` (an averaged sensor reading with the raw samples and stamps it was made
+of) and ``DiagStatus`` (a sensor's diagnostics as last seen). A run never learns how a rig is
+reached.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
-from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -26,63 +33,27 @@ from fivebar_calibration.sweep.sampling import Reading
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model.kinematics import FiveBarParams
 
-# progress states of a run, in order; the last three are final
-IDLE, PREPARING, HOMING, ZEROING, SWEEPING = 'idle', 'preparing', 'homing', 'zeroing', 'sweeping'
-VERIFY_BEFORE, IDENTIFYING, ADOPTING, VERIFYING = ('verify_before', 'identifying', 'adopting',
-                                                   'verifying')
-PERSISTING, DONE, FAILED, CANCELLED = 'persisting', 'done', 'failed', 'cancelled'
-STATES = (PREPARING, HOMING, ZEROING, SWEEPING, VERIFY_BEFORE, IDENTIFYING, ADOPTING, VERIFYING,
-          PERSISTING, DONE)
-FINAL = (IDLE, DONE, FAILED, CANCELLED)
 
+@dataclass(frozen=True)
+class SensorInfo:
+    """What the sensor reported before anything moved (SI)."""
 
-class CancelledError(Exception):
-    """The run was cancelled (``~/cancel``, Ctrl-C or shutdown)."""
-
-
-class RunError(Exception):
-    """The run cannot go on; the message is the one-line reason."""
-
-
-class RefusedError(RunError):
-    """The run was refused before anything moved (the ``~/start`` answer)."""
-
-
-def answer_start(run: Any, prepare: Callable[[], None], started: Callable[[], str],
-                 log: Callable[[str, str], None], on_prepared: Callable[[Any], None],
-                 refused: str = '') -> None:
-    """Prepare a run and set its start answer (``run.answer``): refused with the reason (raised
-    as RefusedError, prefixed ``refused``), cancelled, or ``started()`` (logged, then
-    ``on_prepared(run)``: the node answers the start request)."""
-    try:
-        prepare()
-    except CancelledError:
-        run.answer = (False, 'cancelled before the run started')
-        raise
-    except RunError as exc:
-        run.answer = (False, str(exc))
-        raise RefusedError(f'{refused}{exc}') from None
-    run.answer = (True, started())
-    log('info', run.answer[1])
-    on_prepared(run)
-
-
-class BeamBreakError(RunError):
-    """The sensor lost its zero: readings on both sides of the break cannot be mixed."""
+    sensor: str                          # its name, for messages and files
+    mode: str                            # its measurement mode
+    rate: float | None = None            # samples per second
+    noise_sigma: list | None = None      # its stated noise per axis (m)
 
 
 @dataclass
-class RigInfo:
-    """What the rig reported before anything moved (SI)."""
+class RobotInfo:
+    """What the robot's driver reported before anything moved (SI)."""
 
-    driver: str                          # names for messages and files
-    sensor: str
+    driver: str                          # its name, for messages and files
     home: np.ndarray                     # the driver's home_position now (rad)
     lengths: np.ndarray                  # link_lengths (m)
     extended: np.ndarray                 # link_lengths_extended (m), empty when unset
     nominal: FiveBarParams               # the design the sweep is planned with
     model: FiveBarParams                 # the driver's current model (home + lengths)
-    mode: str                            # the sensor's measurement mode
     margin: float = 0.1                  # singularity margin (|sin|)
     lower: list | None = None            # joint limits (rad)
     upper: list | None = None
@@ -90,14 +61,12 @@ class RigInfo:
     time_scale: float = 1.0              # robot seconds per wall second
     max_velocity: float | None = None    # rad/s
     max_acceleration: float | None = None
-    rate: float | None = None            # sensor samples per second
-    noise_sigma: list | None = None      # the sensor's stated noise per axis (m)
     publish_rate: float | None = None    # the driver's joint_states rate (Hz)
     robot_id: str = ''                   # the driver's robot_id ('' unknown)
     index_per_revolution: int = 64       # index pulses per revolution of the encoders
     index_margin: float = 0.0            # the driver's index_margin (rad)
     # the driver's calibration record before the run (only the parameters it has:
-    # rig_rules.RECORD_PARAMS); its calibration_lease there means it can lease an adoption
+    # rules.RECORD_PARAMS); its calibration_lease there means it can lease an adoption
     record: dict = field(default_factory=dict)
 
     @property
@@ -124,6 +93,33 @@ class RigInfo:
         if self.leases:
             out[names.P_CALIBRATION_LEASE] = 0.0
         return out
+
+
+@dataclass
+class RigInfo(RobotInfo):
+    """The robot and its sensor as a run records them: ``RobotInfo`` and ``SensorInfo``."""
+
+    sensor: str = ''
+    mode: str = ''
+    rate: float | None = None
+    noise_sigma: list | None = None
+
+    @classmethod
+    def of(cls, robot: RobotInfo, sensor: SensorInfo) -> RigInfo:
+        fields = {f.name: getattr(robot, f.name) for f in dataclasses.fields(RobotInfo)}
+        return cls(**fields, **dataclasses.asdict(sensor))
+
+
+@dataclass(frozen=True)
+class Homing:
+    """A homing's outcome: the driver's answer, and the switch-to-index distances (rad, per
+    motor; NaN where the driver does not measure them) it measured (``switch_to_index``) and
+    those to the index ``home_position`` refers to (``switch_to_home_index``: d1 - index_slip
+    * P, what a calibration made now records as d0)."""
+
+    answer: str
+    switch_to_index: np.ndarray
+    switch_to_home_index: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -163,29 +159,21 @@ class Waits:
     sample: float = 1.0
 
 
-class RigPort(Protocol):
-    """The robot and its sensor, as the procedure uses them."""
+class RobotPort(Protocol):
+    """The robot, as a run uses it (its driver's topics, services and parameters)."""
 
-    def describe(self, waits: Waits) -> RigInfo:
-        """Find the rig and read what it reports; RefusedError (one line) when it is not there,
-        not free, or not usable."""
+    def describe(self, waits: Waits) -> RobotInfo:
+        """Find the robot and read what it reports; RefusedError (one line) when it is not
+        there, not free (moving, homing, or commanded by another node), or not usable."""
 
-    def check_free(self) -> None:
-        """RefusedError unless the robot is free: not moving or homing, nobody else commanding
-        it."""
+    def session(self, waits: Waits) -> AbstractContextManager[None]:
+        """The run's use of the robot: binds the cancel event and timeouts (nothing is
+        commanded yet); on leaving, gives the command channels back. A session opened inside
+        another (a rollback with waits that must run) rebinds the waits."""
 
-    def open(self, waits: Waits) -> None:
-        """The run begins: bind the cancel event and timeouts (nothing is commanded yet)."""
-
-    def close(self) -> None:
-        """The run ended (whatever happened): give the command channels back."""
-
-    def home(self) -> str:
-        """Home the robot; the driver's answer (switch-to-index distances); RunError if
-        refused. The first thing a run moves: a port takes its command channels here."""
-
-    def zero(self) -> str | None:
-        """Zero the sensor at the current position; the new zero epoch; RunError if refused."""
+    def home(self) -> Homing:
+        """Home the robot; RunError if refused. The first thing a run moves: a port takes its
+        command channels here."""
 
     def move(self, joints: np.ndarray | None, pose: np.ndarray | None, expected: np.ndarray,
              tol: float, deadline: float, label: str) -> np.ndarray:
@@ -195,32 +183,25 @@ class RigPort(Protocol):
         ``time.monotonic()``)."""
 
     def wait_at_rest(self, target: np.ndarray | None, tol: float, timeout: float,
-                     label: str, period: float = 0.0) -> np.ndarray:
+                     label: str, period: float = 0.0, settle: float = 0.0) -> np.ndarray:
         """Wait until the robot rests (at ``target`` within ``tol`` when given; ``period`` >
         0: or at ``target`` shifted by whole multiples of it, rad: the home a driver that
-        corrects an index slip believes after homing, ``rig_rules.rest_offset``)."""
+        corrects an index slip believes after homing, ``rules.rest_offset``), then let it
+        settle ``settle`` s (a physical wait, cut short by a cancel; never a
+        synchronisation); the joint angles it rests at. ``timeout`` 0: whether it rests there
+        now (RunError if not)."""
 
-    def resting(self, target: np.ndarray, tol: float) -> bool:
-        """Whether the robot rests at ``target`` within ``tol`` right now."""
-
-    def sample(self, spec: SampleSpec, deadline: float, label: str) -> Reading:
-        """An averaged sensor reading (m) per ``spec``; RunError when the sensor is lost or the
-        readings stay stale, BeamBreakError when it lost its zero."""
-
-    def pause(self, seconds: float) -> None:
-        """A physical wait (settling), cancellable; never a synchronisation."""
+    def stop(self) -> None:
+        """Stop the robot (brake and hold); never raises, bounded by the service timeout."""
 
     def check_faults(self, label: str) -> None:
-        """BeamBreakError when the sensor lost its zero or was re-zeroed by someone else,
-        RunError when the driver's geometry is not what ``expect_geometry`` said, or another
+        """RunError when the driver's geometry is not what ``hold_geometry`` said, or another
         node started commanding the robot."""
 
-    def confirm_no_break(self) -> None:
-        """Wait for sensor diagnostics newer than the last sample, then ``check_faults``: no
-        break can slip between the last check and the fit."""
-
-    def expect_geometry(self, geometry: dict[str, list[float]] | None) -> None:
-        """From now on the driver must show these geometry values (None: do not check)."""
+    def hold_geometry(self, geometry: dict[str, list[float]] | None) -> None:
+        """From now on the driver must show these geometry values: read them back (RunError
+        when its parameters differ) and wait until its status shows them (None: do not
+        check)."""
 
     def set_geometry(self, values: dict[str, Any]) -> str | None:
         """Set the driver's geometry parameters atomically, with the calibration record and
@@ -230,29 +211,43 @@ class RigPort(Protocol):
         """Confirm the leased adoption (the driver's ~/confirm_calibration); the refusal
         reason, or None. RunError when the driver does not answer."""
 
-    def switch_to_index(self) -> np.ndarray:
-        """The switch-to-index distances (rad, per motor) the driver measured at the last
-        homing (its ~/status); NaN where it does not measure them."""
 
-    def switch_to_home_index(self) -> np.ndarray:
-        """The same distances to the index ``home_position`` refers to (rad, per motor): the
-        driver's ``switch_to_home_index`` (d1 - index_slip * P), ``switch_to_index`` from a
-        driver without it. What a calibration made now records (d0)."""
+class SensorPort(Protocol):
+    """The position sensor, as a run uses it (the wire contract of docs/CONTRACT.md)."""
 
-    def read_geometry(self, names_: list[str]) -> dict[str, list[float]]:
-        """The driver's values of these geometry parameters now."""
+    def describe(self, waits: Waits) -> SensorInfo:
+        """Find the sensor and read what it reports; RefusedError (one line) when it is not
+        there."""
 
-    def wait_geometry_shown(self, geometry: dict[str, list[float]]) -> None:
-        """Wait until the driver's status shows ``geometry`` (its own view of what it runs on)."""
+    def session(self, waits: Waits) -> AbstractContextManager[None]:
+        """The run's use of the sensor: binds the cancel event and timeouts."""
 
-    def stop(self) -> None:
-        """Stop the robot (brake and hold); never raises, bounded by the service timeout."""
+    def zero(self) -> str | None:
+        """Zero the sensor at the current position; the new zero epoch; RunError if refused."""
 
-    def wake(self) -> None:
-        """Wake any wait now (from another thread: a cancel was requested)."""
+    def sample(self, spec: SampleSpec, deadline: float, label: str) -> Reading:
+        """An averaged sensor reading (m) per ``spec``; RunError when the sensor is lost or the
+        readings stay stale, BeamBreakError when it lost its zero."""
+
+    def check_faults(self, label: str) -> None:
+        """BeamBreakError when the sensor lost its zero or was re-zeroed by someone else."""
+
+    def confirm_no_break(self) -> None:
+        """Wait for sensor diagnostics newer than the last sample, then ``check_faults``: no
+        break can slip between the last check and the fit."""
 
     def rejected_messages(self) -> dict[str, int]:
         """Messages dropped so far because they could not be measurements (per source)."""
 
-    def sensor_status(self) -> DiagStatus | None:
+    def status(self) -> DiagStatus | None:
         """The sensor's diagnostics as last seen, None before any (for the run's record)."""
+
+
+class Rig(Protocol):
+    """A robot and its sensor: what a run is given."""
+
+    @property
+    def robot(self) -> RobotPort: ...
+
+    @property
+    def sensor(self) -> SensorPort: ...

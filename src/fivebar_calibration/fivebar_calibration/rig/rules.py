@@ -3,7 +3,7 @@
 What the driver's parameters and ``~/status`` and the sensor's diagnostics mean for a run
 (docs/CONTRACT.md): the rig description from the parameters, the geometry the status shows,
 and the two faults that stop a sweep (the sensor lost or changed its zero; someone else wrote
-the driver's geometry). ``ros_rig.RosRig`` applies them to what arrives over ROS,
+the driver's geometry). ``ros.robot`` and ``ros.sensor`` apply them to what arrives over ROS,
 ``tests/fake_rig.py`` to its own state, so both ports judge alike.
 """
 
@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from fivebar_calibration.rig.ports import BeamBreakError, RigInfo, RunError
+from fivebar_calibration.rig.ports import RigInfo, RobotInfo, SensorInfo
+from fivebar_calibration.states import BeamBreakError, RunError
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics
 from fivebar_interfaces_py.model.kinematics import FiveBarParams
@@ -40,9 +41,8 @@ STATUS_GEOMETRY = {names.P_HOME_POSITION: names.DRIVER_KEY_HOME_POSITION,
                    names.P_LINK_LENGTHS_EXTENDED: names.DRIVER_KEY_LINK_LENGTHS_EXTENDED}
 
 
-def rig_info(driver: str, sensor: str, d: Mapping[str, Any], i: Mapping[str, Any],
-             noise_sigma: list[float] | None) -> RigInfo:
-    """The rig as its parameters describe it (``d`` the driver's, ``i`` the sensor's)."""
+def robot_info(driver: str, d: Mapping[str, Any]) -> RobotInfo:
+    """The robot as its driver's parameters ``d`` describe it."""
     nominal = FiveBarParams.from_lengths(
         d.get(names.P_NOMINAL_HOME, kinematics.NOMINAL.home),
         d.get(names.P_NOMINAL_LENGTHS, kinematics.NOMINAL.link_lengths))
@@ -51,19 +51,35 @@ def rig_info(driver: str, sensor: str, d: Mapping[str, Any], i: Mapping[str, Any
     ext = np.array(d.get(names.P_LINK_LENGTHS_EXTENDED, []), dtype=float)
     model = FiveBarParams.from_parameters(home, lengths, ext)
     cpr = d.get(names.P_COUNTS_PER_REV)
-    return RigInfo(
-        driver, sensor, home, lengths, ext, nominal, model, str(i.get(names.P_MODE)),
+    return RobotInfo(
+        driver, home, lengths, ext, nominal, model,
         margin=float(d.get(names.P_SINGULARITY_MARGIN, 0.0)),
         lower=d.get(names.P_JOINT_LOWER), upper=d.get(names.P_JOINT_UPPER),
         step=2.0 * math.pi / cpr if cpr else 0.0,
         time_scale=float(d.get(names.P_TIME_SCALE, 1.0)),
         max_velocity=d.get(names.P_MAX_VELOCITY),
-        max_acceleration=d.get(names.P_MAX_ACCELERATION), rate=i.get(names.P_RATE),
-        noise_sigma=noise_sigma, publish_rate=d.get(names.P_PUBLISH_RATE),
+        max_acceleration=d.get(names.P_MAX_ACCELERATION),
+        publish_rate=d.get(names.P_PUBLISH_RATE),
         robot_id=str(d.get(names.P_ROBOT_ID, '')),
         index_per_revolution=int(d.get(names.P_INDEX_PER_REV, 64)),
         index_margin=float(d.get(names.P_INDEX_MARGIN, 0.0)),
         record={n: d[n] for n in RECORD_PARAMS if n in d})
+
+
+def sensor_info(sensor: str, i: Mapping[str, Any], noise_sigma: list[float] | None) -> SensorInfo:
+    """The sensor as its parameters ``i`` and its diagnostics' noise describe it."""
+    return SensorInfo(sensor, str(i.get(names.P_MODE)), rate=i.get(names.P_RATE),
+                      noise_sigma=noise_sigma)
+
+
+def geometry_mismatch(want: Mapping[str, Sequence[float]],
+                      got: Mapping[str, Any]) -> str | None:
+    """What of the geometry ``want`` the driver's parameters ``got`` do not hold, or None."""
+    for n, v in want.items():
+        have = [float(x) for x in got.get(n, [])]
+        if len(have) != len(v) or not np.allclose(have, v, rtol=0.0, atol=1e-15):
+            return f'{n} = {got.get(n)} after adopting {list(v)}'
+    return None
 
 
 def noise_sigma(values: Mapping[str, str] | None) -> list[float] | None:

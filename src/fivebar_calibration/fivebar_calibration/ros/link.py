@@ -31,7 +31,8 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fivebar_calibration.rig import rules
-from fivebar_calibration.rig.ports import CancelledError, RunError, Waits
+from fivebar_calibration.rig.ports import Waits
+from fivebar_calibration.states import CancelledError, RefusedError, RunError
 from fivebar_calibration.sweep import sampling
 from fivebar_interfaces_py.contract import conversions, names, qos
 from fivebar_interfaces_py.contract.naming import parent, private, resolve
@@ -82,30 +83,31 @@ class _Data:
         self.status: tuple[int, str, dict] | None = None
         self.status_seq = 0
         self.status_time = -math.inf   # when the newest status arrived (wall)
-        # when joint_states came back after a gap longer than RosLink._silence (wall): the
+        # when joint_states came back after a gap longer than RosLink.silence (wall): the
         # driver was restarted (or frozen), and a status that arrived before is its predecessor's
         self.js_resumed = -math.inf
         self.status_geometry: dict[str, list[float]] | None = None
 
 
 class RosLink:
-    """The rig's topics, services and parameters, and waits on them; ``RosRig`` builds the
-    procedure's port on it."""
+    """The rig's topics, services and parameters, and waits on them; ``robot.RosRobot`` and
+    ``sensor.RosSensor`` build a run's ports on it (``ports``)."""
 
     def __init__(self, node: Node, driver: str, interferometer: str) -> None:
         self.node, self.driver, self.interferometer = node, driver, interferometer
         self.d = _Data()
         self.waits = Waits()
-        self._expected: dict[str, list[float]] | None = None
-        self._epoch: str | None = None
-        self._bad0: dict[str, int] = {}
-        self._commanders_checked = -math.inf
-        self._rate = 0.0   # the driver's joint_states rate (Hz), from describe
-        self._arrived_at: float | None = None   # stamp (s) of the last move's arrival
-        self._home_seq = 0          # ~/status count when the last homing was asked
-        self._home_answer = ''      # the driver's answer to it
-        self._pub_cmd: Publisher | None = None   # the run's command channels (RosRig.open)
-        self._pub_pose: Publisher | None = None
+        # what the robot and sensor ports of one run share (``robot.RosRobot``,
+        # ``sensor.RosSensor``): a fault of either stops every wait of the other too, since a
+        # reading taken while the geometry changed, or a move made after a beam break, is lost
+        self.expected: dict[str, list[float]] | None = None   # geometry the driver must show
+        self.epoch: str | None = None            # the sensor's zero epoch of this run
+        self.bad0: dict[str, int] = {}           # rejected messages before the run
+        self.commanders_checked = -math.inf
+        self.rate = 0.0   # the driver's joint_states rate (Hz), from describe
+        self.arrived_at: float | None = None   # stamp (s) of the last move's arrival
+        self.pub_cmd: Publisher | None = None   # the run's command channels (RosRobot.home)
+        self.pub_pose: Publisher | None = None
         dns, ins = parent(driver), parent(interferometer)
         self.joint_command_topic = resolve(dns, names.JOINT_COMMAND)
         self.target_pose_topic = resolve(dns, names.TARGET_POSE)
@@ -130,16 +132,17 @@ class RosLink:
 
         def client(srv_type, name: str):
             return node.create_client(srv_type, name, callback_group=g)
-        self._home = client(Trigger, private(driver, names.HOME))
-        self._stop = client(Trigger, private(driver, names.STOP))
-        self._confirm = client(Trigger, private(driver, names.CONFIRM_CALIBRATION))
-        self._zero = client(Trigger, private(interferometer, names.ZERO))
-        self._dget = client(GetParameters, f'{driver}/get_parameters')
-        self._dset = client(SetParametersAtomically, f'{driver}/set_parameters_atomically')
-        self._iget = client(GetParameters, f'{interferometer}/get_parameters')
-        self._wanted = ((self._home, f'the driver {driver}'), (self._dget, f'the driver {driver}'),
-                        (self._zero, f'the interferometer {interferometer}'),
-                        (self._iget, f'the interferometer {interferometer}'))
+        self.home_client = client(Trigger, private(driver, names.HOME))
+        self.stop_client = client(Trigger, private(driver, names.STOP))
+        self.confirm_client = client(Trigger, private(driver, names.CONFIRM_CALIBRATION))
+        self.zero_client = client(Trigger, private(interferometer, names.ZERO))
+        self.dget = client(GetParameters, f'{driver}/get_parameters')
+        self.dset = client(SetParametersAtomically, f'{driver}/set_parameters_atomically')
+        self.iget = client(GetParameters, f'{interferometer}/get_parameters')
+        self.driver_clients = ((self.home_client, f'the driver {driver}'),
+                               (self.dget, f'the driver {driver}'))
+        self.sensor_clients = ((self.zero_client, f'the interferometer {interferometer}'),
+                               (self.iget, f'the interferometer {interferometer}'))
 
     # -- callbacks (executor threads) ----------------------------------------------------------
     def _on_joints(self, msg: JointState) -> None:
@@ -155,7 +158,7 @@ class RosLink:
             return
         with d.cond:
             now = time.monotonic()
-            if now - d.js_time > self._silence() and math.isfinite(d.js_time):
+            if now - d.js_time > self.silence() and math.isfinite(d.js_time):
                 d.js_resumed = now
             d.js_q, d.js_v = q, v
             d.js_seq += 1
@@ -205,9 +208,40 @@ class RosLink:
             self.d.status_seq += 1
             self.d.cond.notify_all()
 
-    def _silence(self) -> float:
+    def silence(self) -> float:
         """Wall time (s) without joint_states after which the driver counts as gone."""
-        return max(1.0, self.waits.sample, 5.0 / self._rate if self._rate > 0 else 0.0)
+        return max(1.0, self.waits.sample, 5.0 / self.rate if self.rate > 0 else 0.0)
+
+    # -- the run's state, checked under the lock -------------------------------------------------
+    def at_rest(self, target: np.ndarray | None, tol: float,
+                period: float = 0.0) -> np.ndarray | None:
+        """The joint position when the robot rests (at ``target`` within tol, modulo whole
+        ``period``s when > 0), else None."""
+        d = self.d
+        if d.js_q is None or d.js_v is None or np.max(np.abs(d.js_v)) > REST_VELOCITY:
+            return None
+        if target is not None and rules.rest_offset(d.js_q, target, period) > tol:
+            return None
+        return d.js_q.copy()
+
+    def geometry_check(self, label: str) -> None:
+        """RunError when the driver's status shows other geometry than expected."""
+        fault = rules.geometry_fault(self.expected, self.d.status_geometry, self.driver, label)
+        if fault is not None:
+            raise fault
+
+    def sensor_check(self, label: str) -> None:
+        """BeamBreakError when the sensor lost its zero or was zeroed again by someone else."""
+        diag = self.d.diag
+        fault = None if diag is None else \
+            rules.sensor_fault(diag[0] == DiagnosticStatus.ERROR, diag[1], self.epoch, label)
+        if fault is not None:
+            raise fault
+
+    def faults(self, label: str) -> None:
+        """Both ports' faults: what every wait of a run checks."""
+        self.geometry_check(label)
+        self.sensor_check(label)
 
     # -- waiting and calling (the run's thread) ------------------------------------------------
     def wait(self, predicate: Callable[[], Any], timeout: float, what: str | Callable[[], str],
@@ -286,12 +320,22 @@ class RosLink:
                 for n, v in zip(names_, res.values, strict=False)
                 if v.type != ParameterType.PARAMETER_NOT_SET}
 
+    def wait_for_clients(self, clients, waits: Waits) -> None:
+        """RefusedError unless each (client, what) of ``clients`` finds its service in time."""
+        for c, what in clients:
+            try:
+                self.wait(c.service_is_ready, waits.discovery, what)
+            except RunError:
+                raise RefusedError(f'{what} not found (no {c.srv_name} service within '
+                                   f'{waits.discovery:g} s)') from None
+
     def wait_for_services(self, timeout: float) -> str | None:
         """Wait until the driver's and interferometer's services are up; what is missing."""
         deadline = time.monotonic() + timeout
         with self.d.cond:
             while True:
-                missing = [what for c, what in self._wanted if not c.service_is_ready()]
+                missing = [what for c, what in (*self.driver_clients, *self.sensor_clients)
+                           if not c.service_is_ready()]
                 if not missing:
                     return None
                 left = deadline - time.monotonic()
@@ -306,3 +350,4 @@ class RosLink:
     def shutdown(self) -> None:
         """Before the node is destroyed: the feed's thread and node go first."""
         self.feed.close()
+

@@ -1,9 +1,9 @@
 """ROS 2 node ``fivebar_calibration``: serves calibrations of the rig it is pointed at.
 
-Wiring only. The procedure (``procedure.Procedure``, no rclpy) runs in a thread of its own and
-reaches the rig through ``ros_rig.RosRig``; this node declares the parameters, serves
-``~/start`` and ``~/cancel``, publishes ``~/progress`` and ``~/result`` and hosts the in-process
-API that ``calibrate --once`` and the tests use.
+Wiring only. The procedure (``run.procedure.Procedure``, no rclpy) runs in a thread of its own
+and reaches the rig through ``ros.rig.RosRig`` (a robot and a sensor port); this node declares
+the parameters, serves ``~/start`` and ``~/cancel``, publishes ``~/progress`` and ``~/result``
+and hosts the in-process API that ``calibrate --once`` and the tests use.
 
 * ``~/start`` (std_srvs/Trigger) answers once the checks before motion are done: started, or why
   not (already running; driver or interferometer not found; mode mismatch; a planned point
@@ -44,13 +44,15 @@ from std_srvs.srv import Trigger
 from fivebar_calibration.formats.bag_write import BagRecorder
 from fivebar_calibration.formats.recording import bag_topics
 from fivebar_calibration.output import persist
-from fivebar_calibration.rig.ports import FINAL, IDLE
-from fivebar_calibration.ros.rig import RosRig, resolve
+from fivebar_calibration.ros.rig import RosRig, ros_rig
 from fivebar_calibration.run import record as run_record
 from fivebar_calibration.run import settings as cfg
-from fivebar_calibration.run.procedure import Procedure, Run
+from fivebar_calibration.run.procedure import Procedure
+from fivebar_calibration.run.progress import Run
 from fivebar_calibration.run.repeatability import Repeatability
+from fivebar_calibration.states import FINAL, IDLE
 from fivebar_interfaces_py.contract import conversions, names, qos
+from fivebar_interfaces_py.contract.naming import resolve
 from fivebar_interfaces_py.runtime.parameters import (
     StartupError,
     declare_parameters,
@@ -68,7 +70,7 @@ class CalibrationNode(Node):
 
     def __init__(self, rig: Callable[[Node, str, str], RosRig] | None = None,
                  **kwargs: Any) -> None:
-        """``rig(node, driver, interferometer)`` makes the rig's port (default ``RosRig``;
+        """``rig(node, driver, interferometer)`` makes the rig's ports (default ``ros_rig``;
         the tests pass an in-process fake)."""
         super().__init__(names.CALIBRATION_NODE, **kwargs)
         self._internal = threading.local()
@@ -79,7 +81,7 @@ class CalibrationNode(Node):
         ns = self.get_namespace()
         self.driver = resolve(ns, self.settings.driver_node)
         self.interferometer = resolve(ns, self.settings.interferometer_node)
-        self.rig = (rig or RosRig)(self, self.driver, self.interferometer)
+        self.rig = (rig or ros_rig)(self, self.driver, self.interferometer)
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)   # notified at progress and a run's end
         self._run: Run | None = None

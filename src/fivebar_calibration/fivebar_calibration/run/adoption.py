@@ -1,7 +1,7 @@
 """Adoption: the calibration set on the driver with its record and a lease, confirmed, or
 rolled back.
 
-Pure Python (no rclpy), called by ``procedure`` through the ``RigPort``. The geometry goes to
+Pure Python (no rclpy), called by ``procedure`` through the robot port. The geometry goes to
 the driver in one atomic set together with the calibration's record (id, date, robot,
 switch-to-index of its homing, calibrated region: ``run_record.calibration_record``) and, when
 the driver takes one, a lease of ``calibration_lease`` s (docs/CONTRACT.md). Unless confirmed
@@ -19,51 +19,45 @@ import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from fivebar_calibration.rig.ports import RigPort, RunError, Waits
+from fivebar_calibration.rig.ports import RobotPort, SensorPort, Waits
 from fivebar_calibration.run import record as run_record
+from fivebar_calibration.states import RunError
 from fivebar_interfaces_py.contract import names
 
 if TYPE_CHECKING:
-    from fivebar_calibration.run.procedure import Run
+    from fivebar_calibration.run.progress import Run
 
 Log = Callable[[str, str], None]
 
 
-def adopt(port: RigPort, run: Run, values: dict[str, list[float]], tol: float,
-          log: Log) -> None:
+def adopt(robot: RobotPort, sensor: SensorPort, run: Run, values: dict[str, list[float]],
+          tol: float, log: Log) -> None:
     """Set the result on the driver atomically (with the record and lease), read it back,
     see it in its status."""
     s = run.settings
-    port.wait_at_rest(None, tol, s.point_timeout, 'the driver at rest before adoption')
-    port.check_faults('adoption')
-    port.expect_geometry(None)   # the status changes with the write
+    robot.wait_at_rest(None, tol, s.point_timeout, 'the driver at rest before adoption')
+    robot.check_faults('adoption')
+    sensor.check_faults('adoption')
+    robot.hold_geometry(None)   # the status changes with the write
     lease = run_record.lease_seconds(run)
     record = run_record.calibration_record(run, values, lease) if run.described.leases else {}
-    reason = port.set_geometry({**values, **record})
+    reason = robot.set_geometry({**values, **record})
     if reason:
         raise RunError(f'driver refused the calibration: {reason}')
     run.adopted = True
     run.result['lease'] = {'requested_s': lease if record else None,
                            'confirmed': False}
-    got = port.read_geometry(list(values))
-    for n, v in values.items():
-        if len(got.get(n, [])) != len(v) or not np.allclose(got.get(n, []), v, rtol=0.0,
-                                                             atol=1e-15):
-            raise RunError(f'the driver reports {n} = {got.get(n)} after adopting {v}')
-    port.expect_geometry(got)
-    port.wait_geometry_shown(got)
+    robot.hold_geometry(values)   # read back, and shown in the driver's status
     log('info', f'adopted by {run.described.driver}: ' + ', '.join(
         f'{n} = {v}' for n, v in values.items() if v))
 
 
-def confirm(port: RigPort, run: Run, log: Log) -> None:
+def confirm(robot: RobotPort, run: Run, log: Log) -> None:
     """Confirm a leased adoption: verified (or verification off), it becomes permanent."""
     lease = run.result.get('lease') or {}
     if not run.adopted or not lease.get('requested_s'):
         return
-    reason = port.confirm_calibration()
+    reason = robot.confirm_calibration()
     if reason:
         raise RunError(f'{run.described.driver} did not confirm the calibration: {reason} '
                        f'(its lease of {lease["requested_s"]:g} s ran out? raise '
@@ -73,19 +67,19 @@ def confirm(port: RigPort, run: Run, log: Log) -> None:
                 f'{run.described.driver}')
 
 
-def roll_back(port: RigPort, run: Run, waits: Waits) -> str:
+def roll_back(robot: RobotPort, run: Run, waits: Waits) -> str:
     """Give the driver back its previous values (``RigInfo.previous``: geometry and record,
     no lease); text to append to the reason."""
     plain = dataclasses.replace(waits, cancel=threading.Event())   # must run
     try:
-        port.open(plain)
-        port.expect_geometry(None)
-        try:
-            port.wait_at_rest(None, math.inf, run.settings.point_timeout,
-                              'the driver at rest before the rollback')
-        except RunError:
-            pass   # the write is refused while moving, with its reason, below
-        reason = port.set_geometry(run.described.previous())
+        with robot.session(plain):
+            robot.hold_geometry(None)
+            try:
+                robot.wait_at_rest(None, math.inf, run.settings.point_timeout,
+                                   'the driver at rest before the rollback')
+            except RunError:
+                pass   # the write is refused while moving, with its reason, below
+            reason = robot.set_geometry(run.described.previous())
     except RunError as exc:
         reason = str(exc)
     if reason:

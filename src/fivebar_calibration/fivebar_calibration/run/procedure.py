@@ -1,8 +1,9 @@
 """The calibration procedure: plan, check, home, zero, sweep, verify, identify, adopt, persist.
 
-Pure Python (no rclpy): it talks to the robot and its sensor only through ``rig_port.RigPort``,
-reports progress through a callback and stops on the run's cancel event. The calibration node
-runs it in a thread over ``ros_rig.RosRig``; the tests run it in-process over a fake rig.
+Pure Python (no rclpy): it talks to the robot and its sensor only through a robot port and a
+sensor port (``rig.ports``), reports progress through a callback and stops on the run's cancel
+event. The calibration node runs it in a thread over ``ros.rig.RosRig``; the tests run it
+in-process over a fake rig.
 
 A run (``Procedure.run``):
 
@@ -33,15 +34,14 @@ once persisting began no longer stops the run: it completes, and says so.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
-import threading
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
@@ -49,7 +49,12 @@ from fivebar_calibration.formats import recording, sweep_csv
 from fivebar_calibration.formats.sweep_csv import SweepWriter
 from fivebar_calibration.output import persist
 from fivebar_calibration.rig import rules
-from fivebar_calibration.rig.ports import (
+from fivebar_calibration.rig.ports import DiagStatus, Rig, RigInfo, SampleSpec, Waits
+from fivebar_calibration.run import adoption
+from fivebar_calibration.run import record as run_record
+from fivebar_calibration.run import settings as cfg
+from fivebar_calibration.run.progress import NOT_PREPARED, Log, Progress, Run
+from fivebar_calibration.states import (
     ADOPTING,
     CANCELLED,
     DONE,
@@ -64,18 +69,10 @@ from fivebar_calibration.rig.ports import (
     ZEROING,
     BeamBreakError,
     CancelledError,
-    DiagStatus,
     RefusedError,
-    RigInfo,
-    RigPort,
     RunError,
-    SampleSpec,
-    Waits,
     answer_start,
 )
-from fivebar_calibration.run import adoption
-from fivebar_calibration.run import record as run_record
-from fivebar_calibration.run import settings as cfg
 from fivebar_calibration.sweep import plan as sweep_plan
 from fivebar_calibration.sweep import sampling
 from fivebar_interfaces_py.contract import names
@@ -90,118 +87,19 @@ FOLLOW_RETRIES = 2
 #: or the reversal moves the reading as much): not judged (a reference visit right after the
 #: zero check, the second arrival of a bidirectional pair).
 FOLLOW_MIN_STEP = 1e-5
-#: Wall time (s) the homing and zeroing add to the ETA before the first point is measured.
-ETA_OVERHEAD = 1.0
-
-#: A run's ~/start answer until its checks before motion are done.
-NOT_PREPARED = (False, 'not prepared')
-
 __all__ = ['Procedure', 'Run', 'BeamBreakError', 'CancelledError', 'RefusedError', 'RunError']
 
 
-@dataclass
-class Run:
-    """One calibration run: what it is doing and what it found so far."""
-
-    settings: cfg.Settings
-    stamp: str
-    started: str
-    t0: float = field(default_factory=time.monotonic)
-    cancel: threading.Event = field(default_factory=threading.Event)
-    answer: tuple[bool, str] = NOT_PREPARED
-    state: str = PREPARING
-    point: int = 0
-    total: int = 0
-    eta: float = math.nan
-    rig: RigInfo | None = None
-    plan: sweep_plan.SweepPlan | None = None
-    visits: list = field(default_factory=list)   # the sweep's measurements (sweep_plan.Visit)
-    references: list = field(default_factory=list)   # (q, reading) of each drift reference visit
-    out_dir: Path | None = None
-    run_dir: Path | None = None
-    moved: bool = False
-    adopted: bool = False
-    rolled_back: bool = False
-    interrupted_in: str | None = None    # the state a cancel found
-    final: bool = False                  # past the point where a cancel stops the run
-    rows_on_disk: int = 0
-    warnings: list = field(default_factory=list)
-    timing: dict = field(default_factory=dict)
-    point_times: list = field(default_factory=list)
-    rejected: dict = field(default_factory=lambda: {'nonfinite': 0, 'implausible': 0,
-                                                    'outliers': 0})
-    rejected_messages: dict = field(default_factory=dict)
-    last_reading: tuple | None = None   # (increments rad, reading m) of the last point
-    result: dict = field(default_factory=dict)
-
-    # the run's rig, plan and folders once preparing found them (every stage after it)
-    @property
-    def described(self) -> RigInfo:
-        return _known(self.rig, 'rig')
-
-    @property
-    def planned(self) -> sweep_plan.SweepPlan:
-        return _known(self.plan, 'plan')
-
-    @property
-    def folder(self) -> Path:
-        return _known(self.run_dir, 'run folder')
-
-    @property
-    def base(self) -> Path:
-        return _known(self.out_dir, 'output folder')
-
-    def request_cancel(self) -> bool:
-        """Ask the run to stop; False when it is past stopping (persisting: it completes)."""
-        if self.interrupted_in is None:
-            self.interrupted_in = self.state
-        self.cancel.set()
-        return not self.final
-
-    def cancel_text(self) -> str:
-        where = self.interrupted_in or self.state
-        return (f'cancelled by request during {where}, after {self.point} of {self.total} '
-                'points; nothing adopted')
-
-    def point_text(self, what: str) -> str:
-        return f'{what} (measurement {self.point + 1} of {self.total})'
-
-    def count_point(self) -> None:
-        self.point += 1
-        self.update_eta()
-
-    def update_eta(self) -> None:
-        """Wall time left: the recent points' mean, else the plan's budget per point."""
-        left = self.total - self.point
-        if self.point_times:
-            self.eta = left * float(np.mean(self.point_times[-20:]))
-        elif self.timing.get('budget_per_point'):
-            settle = self.settings.settle_time / max(self.described.time_scale, 1e-9)
-            self.eta = left * self.timing['budget_per_point'] + ETA_OVERHEAD + 2.0 * settle
-
-
-T = TypeVar('T')
-
-
-def _known(value: T | None, what: str) -> T:
-    if value is None:
-        raise RuntimeError(f'the {what} is not known before the run is prepared')
-    return value
-
-
-Progress = Callable[[Run, str, str, bool], None]   # run, state, message, throttle
-Log = Callable[[str, str], None]                   # level ('info', 'warn', 'error'), text
-
-
 class Procedure:
-    """One calibration run over a ``RigPort``; see the module docstring."""
+    """One calibration run over a ``Rig`` (robot and sensor ports); see the module docstring."""
 
-    def __init__(self, port: RigPort, run: Run, *, node: str, namespace: str = '/',
+    def __init__(self, rig: Rig, run: Run, *, node: str, namespace: str = '/',
                  progress: Progress | None = None, log: Log | None = None,
                  on_prepared: Callable[[Run], None] | None = None,
                  on_identified: Callable[[dict[str, list[float]]], None] | None = None,
                  recorder: recording.Recorder | None = None) -> None:
-        self.port, self.run, self.node, self.namespace = port, run, node, namespace
+        self.robot, self.sensor = rig.robot, rig.sensor
+        self.run, self.node, self.namespace = run, node, namespace
         self._progress_cb = progress or (lambda *_: None)
         self._log = log or (lambda *_: None)
         self._on_prepared = on_prepared or (lambda _run: None)
@@ -212,12 +110,22 @@ class Procedure:
         self.waits = Waits(run.cancel, s.discovery_timeout, s.service_timeout, s.home_timeout,
                            s.point_timeout, s.sample_timeout)
 
+    def _check_faults(self, label: str) -> None:
+        self.robot.check_faults(label)
+        self.sensor.check_faults(label)
+
+    def _confirm_no_break(self) -> None:
+        self.sensor.confirm_no_break()
+        self.robot.check_faults('the end of the measurements')
+
     # -- the whole run -------------------------------------------------------------------------
     def run_all(self) -> dict[str, Any]:
         """Run to a final state; the result (also in report.json). Never raises."""
         run = self.run
+        sessions = contextlib.ExitStack()
         try:
-            self.port.open(self.waits)
+            sessions.enter_context(self.robot.session(self.waits))
+            sessions.enter_context(self.sensor.session(self.waits))
             try:
                 self._prepared_or_refused()
                 self._execute()
@@ -233,7 +141,7 @@ class Procedure:
         finally:
             self.rec.close()
             try:
-                self.port.close()
+                sessions.close()
             except Exception as exc:  # the run's outcome stands; the port's trouble is logged
                 self._log('warn', f'closing the rig connection: {exc}')
             if run.answer == NOT_PREPARED:   # it ended before its checks did: say why
@@ -270,7 +178,7 @@ class Procedure:
     # -- preparing -----------------------------------------------------------------------------
     def _prepare(self) -> None:
         run, s = self.run, self.run.settings
-        rig = self.port.describe(self.waits)
+        rig = RigInfo.of(self.robot.describe(self.waits), self.sensor.describe(self.waits))
         if rig.mode != s.mode:
             raise RefusedError(f'mode is {s.mode} but the interferometer {rig.sensor} measures '
                                f'in {rig.mode} mode; set {names.P_CAL_MODE} to match')
@@ -292,7 +200,6 @@ class Procedure:
             raise RefusedError(str(exc)) from None
         run.total = len(run.visits) + (2 * sweep_plan.verification_count(
             plan.verify_points.shape[0], s.practice()) if s.adopt else 0)
-        self.port.check_free()
         try:
             run.out_dir = persist.output_dir(s.output_dir, self.namespace)
             run.run_dir = persist.run_dir(run.out_dir, run.stamp)
@@ -304,7 +211,7 @@ class Procedure:
         reason = run_record.lease_problem(run)
         if reason:
             raise RefusedError(reason)
-        self.port.expect_geometry(rig.geometry())
+        self.robot.hold_geometry(rig.geometry())
 
     # -- the run's stages ----------------------------------------------------------------------
     def _execute(self) -> None:
@@ -318,15 +225,15 @@ class Procedure:
         verify = run.planned.verify_points if s.adopt else np.zeros((0, 2))
         before = self._verify_points(VERIFY_BEFORE, 'held-out points, old parameters', verify,
                                      run.described.model)
-        self.port.confirm_no_break()
+        self._confirm_no_break()
         rep, sweep = self._identify(csv_path)
         values = rep.driver_parameters()
         self._adopt(values)
         after = self._verify_points(VERIFYING, 'held-out points, new parameters', verify,
                                     rep.params)
         if len(after):
-            self.port.confirm_no_break()
-        adoption.confirm(self.port, run, self._log)
+            self._confirm_no_break()
+        adoption.confirm(self.robot, run, self._log)
         arrivals = np.repeat(verify, len(s.practice().directions()), axis=0)
         run.result['verification'] = run_record.verification(run, arrivals, before, after, rep)
         run.result['message'] = run_record.summary(run, values)
@@ -337,19 +244,20 @@ class Procedure:
         t0 = time.monotonic()
         self._progress(HOMING, f'homing {run.described.driver}')
         run.moved = True
-        answer = self.port.home()
+        homing = self.robot.home()
+        answer = homing.answer
         run.result['homing'] = answer
         if 'WARNING' in answer or 'risk' in answer:
             run.warnings.append(f'homing: {answer}')
-        d0 = self.port.switch_to_home_index()   # d1 - slip * P: to home_position's index
+        d0 = homing.switch_to_home_index   # d1 - slip * P: to home_position's index
         run.result['switch_to_index'] = [float(x) for x in d0]   # d0 of the record (rad)
         warning = rules.slip_warning(d0, rig)
         if warning:
             self._warn(warning)
-        q = self.port.wait_at_rest(rig.home, self._tol(), s.point_timeout,
+        q = self.robot.wait_at_rest(rig.home, self._tol(), s.point_timeout,
                                    'the driver at rest at home after homing', rig.index_period)
         if rules.rest_offset(q, rig.home) > self._tol():   # a corrected index slip: n P off
-            self.port.move(rig.home, None, rig.home, self._tol(),
+            self.robot.move(rig.home, None, rig.home, self._tol(),
                            time.monotonic() + s.point_timeout, 'home_position')
         run.timing['homing_s'] = time.monotonic() - t0
 
@@ -358,12 +266,13 @@ class Procedure:
         run, s = self.run, self.run.settings
         self._progress(ZEROING, f'zeroing {run.described.sensor} at home')
         self._approach_home()
-        self.port.pause(self._settle_wall())
-        run.result['zeroing'] = f'zero epoch {self.port.zero()}'
+        self.robot.wait_at_rest(run.described.home, self._tol(), s.point_timeout,
+                                'home before zeroing', settle=self._settle_wall())
+        run.result['zeroing'] = f'zero epoch {self.sensor.zero()}'
         self.rec.diagnostics(self._sensor_status())
         if s.mode != 'displacement':
             return
-        check = self.port.sample(self._spec(max(3, s.samples_per_point // 5)),
+        check = self.sensor.sample(self._spec(max(3, s.samples_per_point // 5)),
                                  time.monotonic() + s.point_timeout, 'home after zeroing')
         self.rec.samples(check)
         off = float(np.hypot(*check.mean))
@@ -430,8 +339,8 @@ class Procedure:
         if pre is None:
             return
         deadline = time.monotonic() + s.point_timeout
-        self.port.move(pre, None, pre, self._tol(), deadline, 'home (pre-travel)')
-        self.port.move(home, None, home, self._tol(), deadline, 'home')
+        self.robot.move(pre, None, pre, self._tol(), deadline, 'home (pre-travel)')
+        self.robot.move(home, None, home, self._tol(), deadline, 'home')
 
     def _approached(self, label: str, direction: int, pre: np.ndarray | None,
                     joints: np.ndarray | None, pose: np.ndarray | None, expected_q: np.ndarray,
@@ -443,8 +352,8 @@ class Procedure:
         else:
             self._pair_start = self.run.last_reading
         if pre is not None:
-            self.port.check_faults(label)
-            self.port.move(pre, None, pre, self._tol(),
+            self._check_faults(label)
+            self.robot.move(pre, None, pre, self._tol(),
                            time.monotonic() + self.run.settings.point_timeout,
                            f'{label} (pre-travel)')
         return self._measure(label, joints, pose, expected_q, model)
@@ -494,14 +403,14 @@ class Procedure:
         run = self.run
         if run.settings.adopt:
             self._progress(ADOPTING, f'setting the calibration on {run.described.driver}')
-            adoption.adopt(self.port, run, values, self._tol(), self._log)
+            adoption.adopt(self.robot, self.sensor, run, values, self._tol(), self._log)
 
     def _persist(self, values: dict, sweep, rep) -> None:
         """Write everything and end the run; from here on a cancel no longer stops it."""
         run = self.run
         run.final = True
         self._progress(PERSISTING, f'writing {run.out_dir}')
-        run.rejected_messages = self.port.rejected_messages()
+        run.rejected_messages = self.sensor.rejected_messages()
         run_record.note_rejections(run, self._log)
         t0 = time.monotonic()
         try:
@@ -530,12 +439,12 @@ class Procedure:
         tol = self._tol()
         t0 = time.monotonic()
         deadline = t0 + s.point_timeout
-        self.port.check_faults(label)
+        self._check_faults(label)
         self.rec.command(joints, pose)
-        q = self.port.move(joints, pose, expected_q, tol, deadline, label)
+        q = self.robot.move(joints, pose, expected_q, tol, deadline, label)
         self.rec.arrival(q)
         t_arrived = time.monotonic()
-        reading = self.port.sample(self._spec(s.samples_per_point), deadline, label)
+        reading = self.sensor.sample(self._spec(s.samples_per_point), deadline, label)
         for attempt in range(FOLLOW_RETRIES + 1):
             why = _not_following(run.last_reading, model, q, reading)
             if why is None:
@@ -545,11 +454,13 @@ class Procedure:
                                f'({FOLLOW_RETRIES + 1} tries; the sensor lags behind the robot? '
                                'raise sensor_latency)')
             run.warnings.append(f'{label}: sampled again, {why}')
-            reading = self.port.sample(self._spec(s.samples_per_point, 0.02), deadline, label)
+            reading = self.sensor.sample(self._spec(s.samples_per_point, 0.02), deadline, label)
         run.last_reading = (q - model.home, reading.mean.copy())
-        self.port.check_faults(label)
-        if not self.port.resting(q, tol):
-            raise RunError(f'the robot moved while measuring {label}')
+        self._check_faults(label)
+        try:
+            self.robot.wait_at_rest(q, tol, 0.0, label)
+        except RunError:
+            raise RunError(f'the robot moved while measuring {label}') from None
         self.rec.samples(reading)   # the reading the run uses, with its raw samples
         for key in run.rejected:
             run.rejected[key] += getattr(reading, key)
@@ -583,22 +494,22 @@ class Procedure:
     def _abort(self, state: str, message: str) -> None:
         run = self.run
         if run.moved:
-            self.port.stop()
+            self.robot.stop()
         if run.adopted:
-            message += adoption.roll_back(self.port, run, self.waits)
+            message += adoption.roll_back(self.robot, run, self.waits)
         run.rejected_messages = self._rejected_messages()
         run_record.note_rejections(run, self._log)
         self._end(state, message, False)
 
     def _rejected_messages(self) -> dict[str, int]:
         try:
-            return self.port.rejected_messages()
+            return self.sensor.rejected_messages()
         except Exception:  # the counts are a bonus in a failure report
             return {}
 
     def _sensor_status(self) -> DiagStatus | None:
         try:
-            return self.port.sensor_status()
+            return self.sensor.status()
         except Exception:  # the recording's bonus: never a reason to fail
             return None
 

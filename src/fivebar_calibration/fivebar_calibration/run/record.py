@@ -23,8 +23,9 @@ from fivebar_calibration.formats.sweep_csv import make_meta, read_sweep
 from fivebar_calibration.output import exports, persist
 from fivebar_calibration.output import report as report_mod
 from fivebar_calibration.rig import rules
-from fivebar_calibration.rig.ports import CANCELLED, FAILED, FINAL, DiagStatus, RigInfo, RunError
+from fivebar_calibration.rig.ports import DiagStatus, RigInfo
 from fivebar_calibration.run import settings as cfg
+from fivebar_calibration.states import CANCELLED, FAILED, FINAL, RunError
 from fivebar_calibration.sweep import sampling
 from fivebar_calibration.sweep.plan import SweepPlan
 from fivebar_interfaces_py.contract import names
@@ -32,7 +33,7 @@ from fivebar_interfaces_py.model import kinematics
 from fivebar_interfaces_py.model.kinematics import FiveBarParams
 
 if TYPE_CHECKING:
-    from fivebar_calibration.run.procedure import Run
+    from fivebar_calibration.run.progress import Run
 
 Log = Callable[[str, str], None]
 

@@ -1,8 +1,8 @@
 """Homing repeatability: does homing to the index pulse bring the robot back to one place?
 
-Pure Python (no rclpy): the run talks to the robot through ``rig_rp.RigPort`` as the
-calibration does, reports progress through the same callback and stops on the run's cancel
-event. The calibration node serves it as ``~/repeatability``.
+Pure Python (no rclpy): the run talks to the robot and its sensor through their ports
+(``rig.ports``) as the calibration does, reports progress through the same callback and stops on
+the run's cancel event. The calibration node serves it as ``~/repeatability``.
 
 A run (``Repeatability.run_all``) homes ``repeat_count`` times. Before every homing but the
 first it moves both joints ``repeat_excursion`` rad in the negative direction, so that homing
@@ -22,6 +22,7 @@ sensor reads the same either way). What it finds (``analyse``, SI):
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 import traceback
@@ -33,14 +34,24 @@ import numpy as np
 from fivebar_calibration.output import persist
 from fivebar_calibration.rig import ports as rp
 from fivebar_calibration.rig import rules
-from fivebar_calibration.rig.ports import CANCELLED, DONE, FAILED, PERSISTING, PREPARING
+from fivebar_calibration.states import (
+    CANCELLED,
+    DONE,
+    FAILED,
+    PERSISTING,
+    PREPARING,
+    CancelledError,
+    RefusedError,
+    RunError,
+    answer_start,
+)
 from fivebar_calibration.sweep import sampling
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics
 from fivebar_interfaces_py.model.kinematics import FiveBarParams
 
 if TYPE_CHECKING:
-    from fivebar_calibration.run.procedure import Run
+    from fivebar_calibration.run.progress import Run
 
 #: Progress state while homing and reading.
 REPEATING = 'repeatability'
@@ -164,12 +175,15 @@ def _rad(values: Any) -> str:
 
 
 class Repeatability:
-    """One homing-repeatability run over a ``rp.RigPort``; see the module docstring."""
+    """One homing-repeatability run over a ``rp.Rig`` (robot and sensor ports); see the module
+    docstring."""
 
-    def __init__(self, port: rp.RigPort, run: Run, *, node: str, namespace: str = '/',
+    def __init__(self, rig: rp.Rig, run: Run, *, node: str, namespace: str = '/',
                  progress: Progress | None = None, log: Log | None = None,
                  on_prepared: Callable[[Run], None] | None = None) -> None:
-        self.port, self.run, self.node, self.namespace = port, run, node, namespace
+        self.robot, self.sensor = rig.robot, rig.sensor
+        self._sessions = contextlib.ExitStack()
+        self.run, self.node, self.namespace = run, node, namespace
         self._progress_cb = progress or (lambda *_: None)
         self._log = log or (lambda *_: None)
         self._on_prepared = on_prepared or (lambda _run: None)
@@ -191,7 +205,7 @@ class Repeatability:
                 self._end(FAILED, f'internal error: {type(exc).__name__}: {exc}', False)
         finally:
             try:
-                self.port.close()
+                self._sessions.close()
             except Exception as exc:  # the outcome stands; the port's trouble is logged
                 self._log('warn', f'closing the rig connection: {exc}')
             if run.answer == NOT_PREPARED:
@@ -203,14 +217,15 @@ class Repeatability:
         """(final state, message) of the run's stages."""
         run = self.run
         try:
-            self.port.open(self.waits)
+            self._sessions.enter_context(self.robot.session(self.waits))
+            self._sessions.enter_context(self.sensor.session(self.waits))
             self._prepare()
             self._measure()
             return DONE, verdict_text(self._figures())
-        except rp.CancelledError:
+        except CancelledError:
             return CANCELLED, (f'cancelled by request during {run.interrupted_in or run.state}'
                                f', after {run.point} of {run.total} homings')
-        except rp.RunError as exc:
+        except RunError as exc:
             return FAILED, str(exc) or type(exc).__name__
         except Exception as exc:  # a bug ends the run as a failure with its reason
             self._log('debug', traceback.format_exc())
@@ -220,7 +235,7 @@ class Repeatability:
     def _prepare(self) -> None:
         run, s = self.run, self.run.settings
         self._progress(PREPARING, 'checking the rig for a repeatability run')
-        rp.answer_start(run, self._check, lambda: (
+        answer_start(run, self._check, lambda: (
             f'started repeatability run {run.stamp}: {s.repeat_count} homings, excursion '
             f'{s.repeat_excursion:g} rad, tolerance {s.repeat_tolerance * UM:g} µm; '
             f'output {run.run_dir}'), self._log, self._on_prepared, refused='refused: ')
@@ -228,17 +243,17 @@ class Repeatability:
     def _check(self) -> None:
         """The rig, the excursion and the output folder; RefusedError with the reason."""
         run, s = self.run, self.run.settings
-        rig = self.port.describe(self.waits)
+        rig = rp.RigInfo.of(self.robot.describe(self.waits),
+                            self.sensor.describe(self.waits))
         run.rig = rig
         reason = away_problem(rig, rig.home - s.repeat_excursion)
         if reason:
-            raise rp.RefusedError(reason)
-        self.port.check_free()
+            raise RefusedError(reason)
         out = persist.output_dir(s.output_dir, self.namespace)
         try:
             run.run_dir, run.out_dir = persist.run_dir(out, run.stamp), out
         except OSError as exc:
-            raise rp.RefusedError(f'the output folder {out} is not writable: '
+            raise RefusedError(f'the output folder {out} is not writable: '
                                   f'{exc.strerror or exc}') from None
         run.total = s.repeat_count
 
@@ -254,22 +269,24 @@ class Repeatability:
             label = f'homing {k + 1} of {s.repeat_count}'
             self._progress(REPEATING, label)
             if k and s.repeat_excursion > 0:
-                self.port.move(away, None, away, tol, t0 + s.point_timeout,
+                self.robot.move(away, None, away, tol, t0 + s.point_timeout,
                                f'the excursion before {label}')
             run.moved = True
-            answer = self.port.home()
+            homing = self.robot.home()
+            answer = homing.answer
             run.result.setdefault('homing_answers', []).append(answer)
             if 'WARNING' in answer or 'risk' in answer:
                 run.warnings.append(f'{label}: {answer}')
-            self.switch.append(np.asarray(self.port.switch_to_index(), dtype=float))
-            self.port.wait_at_rest(rig.home, tol, s.point_timeout, f'home after {label}',
-                                   rig.index_period)   # a corrected index slip included
+            self.switch.append(np.asarray(homing.switch_to_index, dtype=float))
+            # a corrected index slip included; the first homing settles for the zero
+            self.robot.wait_at_rest(rig.home, tol, s.point_timeout, f'home after {label}',
+                                    rig.index_period, settle=settle if k == 0 else 0.0)
             if k == 0:
-                self.port.pause(settle)
-                run.result['zeroing'] = f'zero epoch {self.port.zero()}'
-            reading = self.port.sample(spec, time.monotonic() + s.point_timeout,
+                run.result['zeroing'] = f'zero epoch {self.sensor.zero()}'
+            reading = self.sensor.sample(spec, time.monotonic() + s.point_timeout,
                                        f'home after {label}')
-            self.port.check_faults(f'home after {label}')
+            self.robot.check_faults(f'home after {label}')
+            self.sensor.check_faults(f'home after {label}')
             self.readings.append(reading.mean.copy())
             run.point_times.append(time.monotonic() - t0)
             run.result.setdefault('_std', []).append(reading.std.tolist())
@@ -292,7 +309,7 @@ class Repeatability:
         run = self.run
         state = FAILED if state == 'bug' else state
         if state != DONE and run.moved:
-            self.port.stop()
+            self.robot.stop()
         if run.rig is not None and 'repeatability' not in run.result:
             try:
                 self._figures()
