@@ -64,11 +64,11 @@ from typing import Protocol
 import numpy as np
 from scipy import stats
 
-from fivebar_calibration.formats.sweep_csv import Sweep
+from fivebar_calibration import settings as cfg
 from fivebar_calibration.identification import identify
 from fivebar_calibration.identification.analysis import prediction as pr
 from fivebar_calibration.identification.study import simulate_sweep
-from fivebar_calibration.run import settings as cfg
+from fivebar_calibration.sweep.record import Sweep
 from fivebar_driver.control import params as driver_params
 from fivebar_driver.control.controller import MOVING
 from fivebar_driver.sim.plant_errors import Unmodelled

@@ -39,8 +39,8 @@ import numpy as np
 from bench_table3 import _value
 from sim_rig import SimRig, run_procedure
 
+from fivebar_calibration import settings as cfg
 from fivebar_calibration.formats.sweep_csv import read_sweep
-from fivebar_calibration.run import settings as cfg
 from fivebar_driver.sim import plant_errors
 from fivebar_driver.sim.profiles import SimProfile, load_profile
 from fivebar_interfaces_py.model import kinematics

@@ -31,7 +31,7 @@ import time
 
 from sim_rig import SimRig, run_procedure
 
-from fivebar_calibration.run import settings as cfg
+from fivebar_calibration import settings as cfg
 from fivebar_driver.sim import plant_errors
 from fivebar_driver.sim.profiles import SimProfile, load_profile
 

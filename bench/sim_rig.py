@@ -56,7 +56,7 @@ class SimRig(FakeRig):
         self.backend.activate()
         self.controller = Controller(self.backend, self.model(), Limits(),
                                      2.0 * math.pi / config.index_per_revolution)
-        self.sensor = InterferometerModel(
+        self.interferometer = InterferometerModel(
             InterferometerConfig(mode=mode, noise_sigma=(sigma, sigma),
                                  rotation=profile.frame_rotation), seed, profile.unmodelled.sensor)
 
@@ -117,7 +117,7 @@ class SimRig(FakeRig):
     def zero(self) -> str | None:
         epoch = super().zero()   # zero point, epoch, beam state as the fake rig keeps them
         assert self.zero_point is not None
-        self.sensor.zero(self.zero_point, self.time)
+        self.interferometer.zero(self.zero_point, self.time)
         return epoch
 
     def move(self, joints, pose, expected, tol, deadline, label) -> np.ndarray:
@@ -156,8 +156,8 @@ class SimRig(FakeRig):
         while not window.done():
             self.advance(1.0 / self.rate)
             stamp_ns = int(round(self.time * 1e9))
-            window.offer(self.time, self.sensor.read(self.backend.ground_truth(), self.time),
-                         stamp_ns)
+            truth = self.backend.ground_truth()
+            window.offer(self.time, self.interferometer.read(truth, self.time), stamp_ns)
         reading, reason = _averaged(window)
         if reading is None:
             raise states.RunError(f'no valid reading at {label}: {reason}')
@@ -182,7 +182,7 @@ __all__ = ['SimRig']
 
 def run_procedure(rig: SimRig, settings, node: str) -> tuple:
     """One calibration run of the real procedure on ``rig`` with ``settings``
-    (fivebar_calibration.run.settings.Settings), quiet: (run, its final result)."""
+    (fivebar_calibration.settings.Settings), quiet: (run, its final result)."""
     from fivebar_calibration.output import persist
     from fivebar_calibration.run.procedure import Procedure
     from fivebar_calibration.run.progress import Run

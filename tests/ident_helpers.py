@@ -8,8 +8,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from fivebar_calibration.formats.sweep_csv import Sweep
 from fivebar_calibration.identification.study import paper_grid, paper_truth, simulate_sweep  # noqa: F401
+from fivebar_calibration.sweep.record import Sweep
 from fivebar_interfaces_py.model import kinematics as kin
 
 #: A robot outside the paper's model: four different links (m), used with a rotated frame.

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from fivebar_calibration.run import settings as cfg
+from fivebar_calibration import settings as cfg
 from fivebar_calibration.sweep import plan as sp
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics as kin

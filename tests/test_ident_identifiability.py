@@ -1,5 +1,7 @@
 """Identifiability: SVD of the scaled Jacobian, refusals naming the parameter and the fix."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from ident_helpers import paper_grid, paper_truth, sweep
@@ -57,7 +59,7 @@ def test_extended_identifiable_on_the_paper_grid():
 def test_structural_degeneracy_names_the_combination():
     # every reading at the same pose: the lengths cannot be told apart from the home
     sw = sweep('absolute', noise=1e-5)
-    sw.dq[:] = sw.dq[10]
+    sw = dataclasses.replace(sw, dq=np.broadcast_to(sw.dq[10], sw.dq.shape))
     prob = build_problem(sw, 'home+lengths', 'absolute', NOMINAL)[0]
     info = assess(prob, param_set='home+lengths')
     assert not info.identifiable
@@ -69,7 +71,7 @@ def test_structural_degeneracy_names_the_combination():
 def test_parameter_without_effect_is_named():
     # the zero point is the only point: all displacements vanish whatever the parameters
     sw = sweep('displacement', noise=1e-5).subset([0, 1, 2])
-    sw.dq[:] = 0.0
+    sw = dataclasses.replace(sw, dq=np.zeros_like(sw.dq))
     prob = build_problem(sw, 'home', 'displacement', NOMINAL)[0]
     info = assess(prob, param_set='home')
     assert not info.identifiable
@@ -100,7 +102,7 @@ def test_raise_on_refusal():
 
 def test_unknown_mode_is_a_refusal_and_bad_names_are_value_errors():
     sw = sweep('absolute')
-    sw.meta['mode'] = None
+    sw = sw.with_meta(mode=None)
     rep = identify(sw)
     assert not rep.success and 'mode unknown' in rep.message
     with pytest.raises(ValueError, match='method must be'):

@@ -1,5 +1,7 @@
 """Nonlinear regression: model Jacobian, exact recovery, solvers, weighting, robust loss."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, sweep
@@ -98,7 +100,9 @@ def test_robust_loss_resists_outliers():
     true = paper_truth(False)
     sw = sweep('absolute', noise=1e-5, seed=11)
     bad = [3, 20, 41]
-    sw.meas[bad] += np.array([3e-4, -2e-4])        # three readings 30 sigma off
+    meas = sw.meas.copy()
+    meas[bad] += np.array([3e-4, -2e-4])        # three readings 30 sigma off
+    sw = dataclasses.replace(sw, meas=meas)
     plain = identify(sw)
     robust = identify(sw, robust=True)
     assert robust.success, robust.message

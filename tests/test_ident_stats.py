@@ -1,5 +1,7 @@
 """Statistics: nlparci against its formula, covariance, chi-square adequacy, Table III figures."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, sweep
@@ -104,7 +106,9 @@ def test_chi2_rejecting_the_largest_set_suggests_nothing():
     # backlash-like error no registered model describes: a sign-dependent 20 um offset
     sw = simulate_sweep(FOUR_LINKS, paper_grid(), mode='absolute', noise=1e-6, rotation=5e-4,
                         rng=np.random.default_rng(4))
-    sw.meas[:, 0] += 20e-6 * np.sign(sw.dq[:, 0])
+    meas = sw.meas.copy()
+    meas[:, 0] += 20e-6 * np.sign(sw.dq[:, 0])
+    sw = dataclasses.replace(sw, meas=meas)
     rep = identify(sw, param_set='extended')
     assert not rep.adequacy.adequate
     assert rep.adequacy.suggested_param_set is None

@@ -1,5 +1,6 @@
 """The identify CLI as a user runs it: exit codes, one-line errors, the JSON object."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -9,9 +10,10 @@ import pytest
 from ident_helpers import FOUR_LINKS, paper_grid, paper_truth, run_main, scaled, sweep
 
 from fivebar_calibration.cli import identify as identify_cli
-from fivebar_calibration.formats.sweep_csv import make_meta, write_sweep
+from fivebar_calibration.formats.sweep_csv import write_sweep
 from fivebar_calibration.identification import DEFAULT_PARAM_SET
 from fivebar_calibration.identification.study import simulate_sweep
+from fivebar_calibration.sweep.record import make_meta
 from fivebar_interfaces_py.model import kinematics as kin
 
 
@@ -41,7 +43,8 @@ def files(tmp_path_factory):
     badyaml.write_text('home_position: [1, 2, 3]\n')
     ext_set = d / 'ext_set.csv'
     sw = sweep('displacement', noise=1e-5, seed=1, true=paper_truth(True))
-    sw.meta = make_meta('displacement', noise_sigma=sw.meta['noise_sigma'], param_set='extended')
+    sw = dataclasses.replace(sw, meta=make_meta('displacement', noise_sigma=sw.meta['noise_sigma'],
+                                                 param_set='extended'))
     write_sweep(ext_set, sw)
     return {'good': good, 'few': few, 'bad': bad, 'nan': nanf, 'nominal': nominal,
             'badyaml': badyaml, 'ext_set': ext_set}

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from fake_rig import PAPER_EXPERIMENT, FakeRig, refuse
 
+from fivebar_calibration import settings as cfg
 from fivebar_calibration.output import persist
-from fivebar_calibration.run import settings as cfg
 from fivebar_calibration.run.procedure import Procedure
 from fivebar_calibration.run.progress import Run
 from fivebar_calibration.states import (
@@ -321,7 +321,7 @@ def test_the_registries_load_without_the_fit_and_every_lazy_name_resolves():
     registries) does not load scipy.optimize / scipy.stats; each name of the facade resolves on
     first use."""
     code = ('import sys\n'
-            'import fivebar_calibration.run.settings, fivebar_calibration.run.record\n'
+            'import fivebar_calibration.settings, fivebar_calibration.run.record\n'
             'assert "scipy.optimize" not in sys.modules and "scipy.stats" not in sys.modules\n'
             'from fivebar_calibration import identification as ident\n'
             'eager = {"DEFAULT_METHOD", "DEFAULT_PARAM_SET", "METHODS", "PARAM_SETS", '

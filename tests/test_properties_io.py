@@ -12,16 +12,15 @@ import yaml
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
+from fivebar_calibration import settings as cal_settings
 from fivebar_calibration.formats.sweep_csv import (
-    Sweep,
     SweepFileError,
-    make_meta,
     parse_sweep,
     read_sweep,
     write_sweep,
 )
 from fivebar_calibration.output import persist
-from fivebar_calibration.run import settings as cal_settings
+from fivebar_calibration.sweep.record import Sweep, make_meta
 from fivebar_driver.control import params
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics as kin

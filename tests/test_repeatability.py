@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from fake_rig import PERIOD, FakeHoming, FakeRig
 
+from fivebar_calibration import settings as cfg
 from fivebar_calibration.output import persist
-from fivebar_calibration.run import settings as cfg
 from fivebar_calibration.run.progress import Run
 from fivebar_calibration.run.repeatability import REPEATING, Repeatability
 from fivebar_calibration.states import CANCELLED, DONE, FAILED, PREPARING

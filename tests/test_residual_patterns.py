@@ -3,6 +3,7 @@ it refines: each pattern found on synthetic readings built from a hand-made caus
 on pure noise, and the verdict's suggestion on a paper_realistic-like and an inside-the-model
 case (issue 11, "the model-adequacy test earns its keep")."""
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -65,7 +66,8 @@ def test_motion_directions_follow_the_last_move_of_each_joint():
 def test_backlash_is_direction_dependent():
     sw = noisy(1)
     b = 2.909e-4   # rad, paper_realistic's: the link lags b/2 behind the side it came from
-    sw.meas += joint_field(sw, -0.5 * b * rp.motion_directions(sw.dq, sw.zero_dq))
+    sw = dataclasses.replace(
+        sw, meas=sw.meas + (joint_field(sw, -0.5 * b * rp.motion_directions(sw.dq, sw.zero_dq))))
     c = cause_of(sw, rp.DIRECTION, 'unidirectional_approach', b1=b, b2=b)
     assert c.share > 0.9 and [x.name for x in analysed(sw)[1].detected] == [rp.DIRECTION]
 
@@ -74,7 +76,8 @@ def test_pin_clearance_is_direction_dependent():
     sw = noisy(2)
     clear = 5e-6   # m: C trails by c along the direction it last moved in
     move = np.diff(np.vstack([kin.home_point(kin.NOMINAL), sw.targets]), axis=0)
-    sw.meas += -clear * move / np.linalg.norm(move, axis=1, keepdims=True)
+    sw = dataclasses.replace(
+        sw, meas=sw.meas + (-clear * move / np.linalg.norm(move, axis=1, keepdims=True)))
     # part of the pin's field looks like a home / length change: the estimate is low
     cause_of(sw, rp.DIRECTION, 'unidirectional_approach', rel=0.3, c=clear)
 
@@ -83,20 +86,24 @@ def test_encoder_eccentricity_is_once_per_revolution():
     sw = noisy(3)
     e, phase = 3e-4, np.array([0.7, 2.1])   # rad: reading = angle + e sin(angle + phase)
     q = TRUE.home + sw.dq
-    sw.meas += joint_field(sw, -e * (np.sin(q + phase) - np.sin(TRUE.home + phase)))
+    sw = dataclasses.replace(
+        sw, meas=sw.meas + (joint_field(sw, -e * (np.sin(q + phase) - np.sin(TRUE.home + phase)))))
     cause_of(sw, rp.REVOLUTION, 'encoder', e1=e, e2=e)
 
 
 def test_sensor_drift_grows_with_the_order_of_measurement():
     sw = noisy(4)
     rate = 2e-7   # m per point measured, both beams: 13 um over the sweep
-    sw.meas += rate * np.arange(sw.n_points)[:, None]
+    sw = dataclasses.replace(
+        sw, meas=sw.meas + (rate * np.arange(sw.n_points)[:, None]))
     cause_of(sw, rp.TIME, 'drift_removal', drift_x=rate, drift_y=rate)
 
 
 def test_a_scale_error_of_one_beam_grows_with_the_distance_from_the_zero():
     sw = noisy(5)
-    sw.meas[:, 0] *= 1.0 - 2e-4   # beam x reads 200 ppm short (5 um at 25 mm)
+    meas = sw.meas.copy()
+    meas[:, 0] *= 1.0 - 2e-4   # beam x reads 200 ppm short (5 um at 25 mm)
+    sw = dataclasses.replace(sw, meas=meas)
     c = cause_of(sw, rp.SCALE, 'beam_alignment')
     # a common scale is a length scale the fit absorbs: what shows is the difference
     assert c.estimates['scale_x'] - c.estimates['scale_y'] == pytest.approx(-2e-4, rel=0.2)
@@ -134,9 +141,12 @@ def test_too_few_points_leave_the_analysis_unavailable():
 def paper_realistic_like(seed: int):
     """Backlash 1 arc-min and 5 um pin play on the paper's robot, 1 um noise."""
     sw = noisy(seed)
-    sw.meas += joint_field(sw, -0.5 * 2.909e-4 * rp.motion_directions(sw.dq, sw.zero_dq))
+    sw = dataclasses.replace(
+        sw, meas=sw.meas + joint_field(
+            sw, -0.5 * 2.909e-4 * rp.motion_directions(sw.dq, sw.zero_dq)))
     move = np.diff(np.vstack([kin.home_point(kin.NOMINAL), sw.targets]), axis=0)
-    sw.meas += -5e-6 * move / np.linalg.norm(move, axis=1, keepdims=True)
+    sw = dataclasses.replace(
+        sw, meas=sw.meas + (-5e-6 * move / np.linalg.norm(move, axis=1, keepdims=True)))
     return sw
 
 

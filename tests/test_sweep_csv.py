@@ -1,5 +1,6 @@
 """The sweep CSV: round trip, the row-by-row writer, and bad files -> SweepFileError only."""
 
+import dataclasses
 import re
 
 import numpy as np
@@ -9,15 +10,13 @@ from hypothesis import strategies as hs
 from ident_helpers import FOUR_LINKS, paper_truth, scaled, sweep
 
 from fivebar_calibration.formats.sweep_csv import (
-    COLUMNS,
-    Sweep,
     SweepFileError,
     SweepWriter,
-    make_meta,
     parse_sweep,
     read_sweep,
     write_sweep,
 )
+from fivebar_calibration.sweep.record import COLUMNS, Sweep, make_meta
 
 
 def _text(sw: Sweep, tmp_path) -> str:
@@ -28,8 +27,8 @@ def _text(sw: Sweep, tmp_path) -> str:
 
 def test_round_trip_is_exact(tmp_path):
     sw = sweep('displacement', noise=1e-5, seed=1, zero_dq=(0.001, -0.002), n_samples=20)
-    sw.meta['nominal'] = FOUR_LINKS
-    sw.meta['rig'] = 'bench 2'
+    sw = sw.with_meta(nominal=FOUR_LINKS)
+    sw = sw.with_meta(rig='bench 2')
     path = tmp_path / 'a.csv'
     write_sweep(path, sw)
     back = read_sweep(path)
@@ -75,7 +74,8 @@ def test_writer_checks_rows(tmp_path):
 
 def test_param_set_meta_line_round_trips(tmp_path):
     sw = sweep('displacement', noise=1e-5)
-    sw.meta = make_meta('displacement', noise_sigma=1e-5, param_set='extended', plan='grid')
+    sw = dataclasses.replace(sw, meta=make_meta('displacement', noise_sigma=1e-5,
+                                                 param_set='extended', plan='grid'))
     text = _text(sw, tmp_path)
     assert '# param_set: extended' in text.splitlines()
     assert parse_sweep(text).meta['param_set'] == 'extended'
@@ -106,7 +106,7 @@ def test_unit_mistakes_are_named(tmp_path, mode, scale, match):
 
 def test_mm_readings_without_a_mode_are_caught_by_their_magnitude(tmp_path):
     sw = sweep('displacement', noise=1e-5)
-    sw.meta['mode'] = None
+    sw = sw.with_meta(mode=None)
     _one_line_error(_text(scaled(sw, meas=1e3), tmp_path), 'meas_x, meas_y are implausible')
 
 

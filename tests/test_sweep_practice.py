@@ -18,17 +18,18 @@ from fake_rig import PAPER_EXPERIMENT, STEP, FakeRig
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from fivebar_calibration import settings as cfg
 from fivebar_calibration.cli import identify as identify_cli
 from fivebar_calibration.formats import bag_read
 from fivebar_calibration.formats.bag_write import BagRecorder
-from fivebar_calibration.formats.sweep_csv import COLUMNS, PRACTICE_COLUMNS, read_sweep
+from fivebar_calibration.formats.sweep_csv import read_sweep
 from fivebar_calibration.identification import facade
 from fivebar_calibration.output import persist
-from fivebar_calibration.run import settings as cfg
 from fivebar_calibration.run.procedure import Procedure
 from fivebar_calibration.run.progress import Run
 from fivebar_calibration.states import DONE, FAILED
 from fivebar_calibration.sweep import plan as sp
+from fivebar_calibration.sweep.record import COLUMNS, PRACTICE_COLUMNS
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics
 

@@ -47,11 +47,12 @@ import numpy as np
 
 from fivebar_calibration.cli.args import split_args
 from fivebar_calibration.formats import bag_read
-from fivebar_calibration.formats.sweep_csv import Sweep, SweepFileError, read_sweep
+from fivebar_calibration.formats.sweep_csv import SweepFileError, read_sweep
 from fivebar_calibration.identification import facade, methods, param_sets
 from fivebar_calibration.identification.analysis import validation
 from fivebar_calibration.output import exports, persist
 from fivebar_calibration.run import record as run_record
+from fivebar_calibration.sweep.record import Sweep
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics as kin
 from fivebar_interfaces_py.model import measurement as meas_eq

@@ -1,7 +1,7 @@
 """Sweeps from rosbag2 recordings: a run's own bag, or one a user recorded of their own rig.
 
 Pure Python (no rclpy; ``rosbags`` reads the bag and its CDR messages). ``read_bag(path)``
-gives the ``sweep_csv.Sweep`` that ``identify`` fits; it is built as the text of a sweep CSV
+gives the ``sweep.record.Sweep`` that ``identify`` fits; it is built as the text of a sweep CSV
 (``sweep_csv.head_text`` / ``row_text``) and read by ``sweep_csv.parse_sweep``, so a bag passes
 the same checks as a CSV and a run's bag gives the same numbers as its ``sweep.csv``.
 
@@ -57,20 +57,14 @@ import numpy as np
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore
 
+from fivebar_calibration import settings as cfg
 from fivebar_calibration.formats.bag_write import STORE, TYPES
 from fivebar_calibration.formats.recording import SWEEP_META_FORMAT
-from fivebar_calibration.formats.sweep_csv import (
-    Sweep,
-    SweepFileError,
-    head_text,
-    make_meta,
-    parse_sweep,
-    row_text,
-    stamp_time,
-)
+from fivebar_calibration.formats.sweep_csv import SweepFileError, head_text, parse_sweep, row_text
 from fivebar_calibration.output import persist
-from fivebar_calibration.run import settings as cfg
 from fivebar_calibration.sweep import sampling
+from fivebar_calibration.sweep.practice import stamp_time
+from fivebar_calibration.sweep.record import Sweep, make_meta
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.contract.naming import resolve
 from fivebar_interfaces_py.model import kinematics as kin
@@ -315,8 +309,7 @@ def read_bag(path: str | Path, *, mode: str | None = None,
     if cut is not None:
         notes.insert(0, f'the bag is incomplete ({cut}): read the {sweep.n_points} points '
                         'recorded before the cut')
-    sweep.meta['bag_notes'] = notes
-    return sweep
+    return sweep.with_meta(bag_notes=notes)
 
 
 def _sweep_of(msgs: list[tuple[str, str, int, bytes]], name: str, mode: str | None,
@@ -349,10 +342,10 @@ def _sweep_of(msgs: list[tuple[str, str, int, bytes]], name: str, mode: str | No
     rows = _rows(points, meta['nominal'], home, targets, averaging, notes, practice)
     sweep = parse_sweep(head_text(meta, practice is not None) + ''.join(rows), name,
                         keep_drift)
-    sweep.meta.update(source='bag', bag_own=record is not None)
+    extra: dict[str, Any] = {'source': 'bag', 'bag_own': record is not None}
     if record is None:
-        sweep.meta['nominal_source'] = 'flag' if nominal is not None else 'default'
-    return sweep
+        extra['nominal_source'] = 'flag' if nominal is not None else 'default'
+    return sweep.with_meta(**extra)
 
 
 def _practice_record(record: dict, targets: np.ndarray,

@@ -75,7 +75,7 @@ def sweep_meta(csv_meta: Mapping[str, Any], home: Sequence[float] | np.ndarray,
                targets: np.ndarray) -> dict[str, Any]:
     """The sweep meta record (JSON-ready): what ``identify`` needs besides the messages.
 
-    ``csv_meta``: the sweep CSV's meta (``sweep_csv.make_meta``); ``home``: the driver's
+    ``csv_meta``: the sweep CSV's meta (``sweep.record.make_meta``); ``home``: the driver's
     home_position the sweep was measured from (dq = joint_states - home); the sampling settings
     that averaged each point's raw samples (``sampling.average``); ``targets`` (N, 2) m, the
     planned points in order. Floats are written as repr by JSON: they read back exactly. The

@@ -44,23 +44,18 @@ import datetime as _dt
 import math
 import os
 import re
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from fivebar_calibration.sweep.practice import combine_readings
+from fivebar_calibration.sweep.record import COLUMNS, PRACTICE_COLUMNS, Sweep
 from fivebar_interfaces_py.model import kinematics as kin
 from fivebar_interfaces_py.model import measurement as meas_eq
 
 FORMAT_VERSION = '1'
-COLUMNS = ('index', 'target_x', 'target_y', 'dq1', 'dq2', 'meas_x', 'meas_y', 'std_x', 'std_y',
-           'n_samples')
-#: The columns a sweep made with sweep practice adds (each reading one row): pass (1-based),
-#: direction (arrival along +1 / -1 approach_direction, 0 direct), reference (1: a visit of the
-#: drift reference point, whose index is the visit's number), t (s, the sensor's clock, from the
-#: sweep's first reading).
-PRACTICE_COLUMNS = ('pass', 'direction', 'reference', 't')
 #: Fewest points a sweep file may hold (a fit needs at least as many points as parameters).
 MIN_POINTS = 3
 #: Targets closer than this (m) count as the same point.
@@ -84,104 +79,11 @@ def _floats(text: str) -> list[float]:
     return [float(t) for t in text.replace(',', ' ').split()]
 
 
-@dataclass
-class Sweep:
-    """A recorded sweep. Arrays in SI; ``meta`` holds at least mode, nominal and zero_dq.
-
-    meta['mode']: 'displacement' | 'absolute' | None; meta['nominal']: the FiveBarParams the
-    controller used (dq are relative to its home); meta['zero_dq']: (2,) rad; meta['noise_sigma']:
-    (2,) m per sample or None; other keys as read.
-    """
-
-    targets: np.ndarray        # (N, 2) m, base frame
-    dq: np.ndarray             # (N, 2) rad
-    meas: np.ndarray           # (N, 2) m, interferometer frame
-    std: np.ndarray            # (N, 2) m, sample std of the averaged samples
-    n_samples: np.ndarray      # (N,) int
-    index: np.ndarray          # (N,) int
-    meta: dict = field(default_factory=dict)
-    #: sweep practice (a file with PRACTICE_COLUMNS): drift, reversal errors, readings per
-    #: point, JSON-ready (``combine_readings``); None for one reading per point
-    practice: dict | None = None
-
-    def __post_init__(self) -> None:
-        self.targets = np.asarray(self.targets, dtype=float).reshape(-1, 2)
-        n = self.targets.shape[0]
-        self.dq = np.asarray(self.dq, dtype=float).reshape(n, 2)
-        self.meas = np.asarray(self.meas, dtype=float).reshape(n, 2)
-        self.std = np.asarray(self.std, dtype=float).reshape(n, 2)
-        self.n_samples = np.asarray(self.n_samples, dtype=int).reshape(n)
-        self.index = np.asarray(self.index, dtype=int).reshape(n)
-        meta = dict(self.meta)
-        meta.setdefault('mode', None)
-        meta.setdefault('nominal', kin.NOMINAL)
-        meta['zero_dq'] = np.asarray(meta.get('zero_dq', (0.0, 0.0)), dtype=float).reshape(2)
-        ns = meta.get('noise_sigma')
-        meta['noise_sigma'] = None if ns is None else np.broadcast_to(
-            np.asarray(ns, dtype=float), (2,)).copy()
-        self.meta = meta
-
-    @property
-    def n_points(self) -> int:
-        return int(self.targets.shape[0])
-
-    @property
-    def mode(self) -> str | None:
-        return self.meta['mode']
-
-    @property
-    def nominal(self) -> kin.FiveBarParams:
-        return self.meta['nominal']
-
-    @property
-    def zero_dq(self) -> np.ndarray:
-        return self.meta['zero_dq']
-
-    def subset(self, rows: Sequence[int] | np.ndarray) -> Sweep:
-        rows = np.asarray(rows)
-        return Sweep(self.targets[rows], self.dq[rows], self.meas[rows], self.std[rows],
-                     self.n_samples[rows], self.index[rows], dict(self.meta))
-
-    def reading_sigma(self) -> np.ndarray | None:
-        """Standard deviation of each averaged reading (N, 2), m, or None when unknown.
-
-        std / sqrt(n_samples) from the file; readings with std 0 (quantised or noise-free
-        data) are floored at a tenth of the median of the others, so no weight is infinite.
-        Without any positive std, meta noise_sigma / sqrt(n_samples); else None (unweighted).
-        """
-        n = np.maximum(self.n_samples, 1)[:, None]
-        se = self.std / np.sqrt(n)
-        pos = se[se > 0]
-        if pos.size:
-            return np.maximum(se, 0.1 * float(np.median(pos)))
-        ns = self.meta.get('noise_sigma')
-        if ns is not None and np.all(np.asarray(ns) > 0):
-            return np.broadcast_to(np.asarray(ns, dtype=float), (self.n_points, 2)) / np.sqrt(n)
-        return None
-
-
-def make_meta(mode: str | None, nominal: kin.FiveBarParams = kin.NOMINAL,
-              zero_dq: Sequence[float] = (0.0, 0.0), noise_sigma=None, *,
-              param_set: str | None = None, **extra) -> dict:
-    """A meta dict for ``SweepWriter`` / ``write_sweep`` (extra keys are written as strings).
-
-    ``param_set``: the parameter set the sweep is identified with (``# param_set:`` line),
-    which ``identify`` then uses unless told otherwise.
-    """
-    meta = {'mode': mode, 'nominal': nominal, 'zero_dq': np.asarray(zero_dq, dtype=float)}
-    if noise_sigma is not None:
-        meta['noise_sigma'] = noise_sigma
-    if param_set is not None:
-        meta['param_set'] = param_set
-    meta.update(extra)
-    return meta
-
-
 def _fmt(values: Iterable[float]) -> str:
     return ', '.join(repr(float(v)) for v in values)
 
 
-def _meta_lines(meta: dict) -> list[str]:
+def _meta_lines(meta: Mapping[str, Any]) -> list[str]:
     mode = meta.get('mode')
     if mode is not None and mode not in meas_eq.MODES:
         raise ValueError(f'mode must be one of {", ".join(meas_eq.MODES)}, got {mode!r}')
@@ -219,7 +121,7 @@ def _meta_lines(meta: dict) -> list[str]:
     return ['# ' + line for line in lines]
 
 
-def head_text(meta: dict, practice: bool = False) -> str:
+def head_text(meta: Mapping[str, Any], practice: bool = False) -> str:
     """The meta lines and the header line of a sweep file, each ending with a newline
     (``practice``: with PRACTICE_COLUMNS)."""
     columns = COLUMNS + (PRACTICE_COLUMNS if practice else ())
@@ -257,7 +159,8 @@ def row_text(index: int, target_xy: Pair, dq: Pair, meas_xy: Pair, std_xy: Pair,
 class SweepWriter:
     """Write a sweep file row by row; every row is flushed and fsynced as it is appended."""
 
-    def __init__(self, path: str | os.PathLike, meta: dict, practice: bool = False) -> None:
+    def __init__(self, path: str | os.PathLike, meta: Mapping[str, Any],
+                 practice: bool = False) -> None:
         self.path = Path(path)
         head = head_text(meta, practice)
         self.practice = practice
@@ -581,12 +484,6 @@ def _check_reach(sweep: Sweep, linenos: list[int], name: str) -> None:
 
 
 # -- sweep practice: several readings per point, reference visits -----------------------------
-DRIFT_METHOD = ('the reference reading minus its value at the zero (displacement mode, the home '
-                'point as reference: 0) or at its first visit, interpolated linearly in time '
-                'between the visits (held at the end values outside them), subtracted from '
-                'every reading; rate: least-squares slope over all visits')
-
-
 def _check_practice(a: np.ndarray, linenos: list[int], name: str) -> None:
     for col, label, ok in ((10, 'pass', lambda v: (v == np.round(v)) & (v >= 1)),
                            (11, 'direction', lambda v: np.isin(v, (-1.0, 0.0, 1.0))),
@@ -595,113 +492,6 @@ def _check_practice(a: np.ndarray, linenos: list[int], name: str) -> None:
         if bad.size:
             raise SweepFileError(f'{name}:{linenos[bad[0]]}: {label} cannot be '
                                  f'{a[bad[0], col]:g}')
-
-
-def drift_at(times: np.ndarray, drift: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """The drift (N, 2) m at times t (s): the drift (K, 2) m seen at the reference visits at
-    ``times`` (K,) s, ascending, interpolated linearly between them and held at the end values
-    outside them (DRIFT_METHOD)."""
-    d = np.asarray(drift, dtype=float).reshape(-1, 2)
-    return np.column_stack([np.interp(t, times, d[:, j]) for j in range(2)])
-
-
-def stamp_time(stamps: np.ndarray) -> float | None:
-    """When a reading was taken (s): the mean of its samples' own stamps (int64 ns, the
-    sensor's clock, the one its drift runs on; the sweep file's ``t``), None without stamps."""
-    st = np.asarray(stamps, dtype=np.int64)
-    if not st.size:
-        return None
-    return float(st[0]) * 1e-9 + float(np.mean(st - st[0])) * 1e-9
-
-
-def _drift(ref: np.ndarray, t: np.ndarray, anchored: bool) -> tuple[np.ndarray, dict | None]:
-    """The drift (N, 2) m at times t from the reference rows (PRACTICE layout), and its
-    summary; zero drift and None with fewer than two visits. ``anchored``: the reference is
-    where the sensor was zeroed, so its reading is the drift since the zero itself."""
-    if ref.shape[0] < 2:
-        return np.zeros((t.size, 2)), None
-    ref = ref[np.argsort(ref[:, 13], kind='stable')]
-    tr, rel = ref[:, 13], ref[:, 5:7] - (0.0 if anchored else ref[0, 5:7])
-    drift = drift_at(tr, rel, t)
-    span = float(tr[-1] - tr[0])
-    rate = [float(np.polyfit(tr, rel[:, j], 1)[0]) for j in range(2)] if span > 0 else \
-        [math.nan, math.nan]
-    return drift, {'visits': int(ref.shape[0]), 'reference_target': ref[0, 1:3].tolist(),
-                   'times': tr.tolist(), 'readings': rel.tolist(), 'rate': rate,
-                   'total': rel[-1].tolist(), 'max': float(np.max(np.linalg.norm(rel, axis=1))),
-                   'span': span, 'since': 'the zero' if anchored else 'the first visit',
-                   'method': DRIFT_METHOD}
-
-
-def _reversal(pts: np.ndarray, meas: np.ndarray) -> dict | None:
-    """Per point, the mean over passes of |reading arriving along +1 - along -1| (m)."""
-    per: dict[int, list[float]] = {}
-    for k in np.unique(pts[:, 0]).astype(int):
-        for p in np.unique(pts[pts[:, 0] == k, 10]):
-            sel = (pts[:, 0] == k) & (pts[:, 10] == p)
-            plus, minus = sel & (pts[:, 11] == 1), sel & (pts[:, 11] == -1)
-            if plus.any() and minus.any():
-                d = meas[plus].mean(axis=0) - meas[minus].mean(axis=0)
-                per.setdefault(int(k), []).append(float(np.linalg.norm(d)))
-    if not per:
-        return None
-    errors = [float(np.mean(v)) for v in per.values()]
-    return {'points': list(per), 'errors': errors, 'mean': float(np.mean(errors)),
-            'max': float(np.max(errors))}
-
-
-def _spread(pts: np.ndarray, meas: np.ndarray) -> dict | None:
-    """Pass-to-pass spread (m) of a point's readings (same direction): RMS and largest of the
-    per-point standard deviations; None with a single pass."""
-    sds = []
-    for k in np.unique(pts[:, 0]):
-        for d in np.unique(pts[pts[:, 0] == k, 11]):
-            sel = (pts[:, 0] == k) & (pts[:, 11] == d)
-            if np.count_nonzero(sel) > 1:
-                sds.append(float(np.linalg.norm(np.std(meas[sel], axis=0, ddof=1))))
-    if not sds:
-        return None
-    return {'rms': float(np.sqrt(np.mean(np.square(sds)))), 'max': float(np.max(sds))}
-
-
-def combine_readings(a: np.ndarray, keep_drift: bool = False, anchored: bool = False,
-                     ) -> tuple[np.ndarray, list[int], dict]:
-    """One row per point (COLUMNS layout) from the rows of a sweep-practice file
-    (COLUMNS + PRACTICE_COLUMNS): the drift seen at the reference visits removed (unless
-    ``keep_drift``), then every reading of a point arriving along the approach direction or
-    direct (those against it give the reversal error) averaged (meas, dq), their sample
-    standard deviations pooled (RMS) and their sample counts summed. ``anchored``: the
-    reference point is the zero point (displacement mode, ``drift_reference: home``), its
-    readings the drift since the zero. Returns the rows, the
-    position in ``a`` of each point's first reading, and the practice summary."""
-    is_ref = a[:, 12] == 1
-    pts, ref = a[~is_ref], a[is_ref]
-    drift, info = _drift(ref, pts[:, 13], anchored)
-    meas = pts[:, 5:7] - (0.0 if keep_drift else drift)
-    if info is not None:
-        info['removed'] = not keep_drift
-        info['at_readings_max'] = float(np.max(np.linalg.norm(drift, axis=1))) \
-            if drift.size else 0.0
-    order = np.flatnonzero(~is_ref)
-    uniq, first = np.unique(pts[:, 0], return_index=True)
-    # arrivals against the direction give the reversal only: the zero (displacement mode) and
-    # every reference visit were taken arriving along it
-    fit = pts[:, 11] >= 0 if np.any(pts[:, 11] >= 0) else np.ones(pts.shape[0], bool)
-    rows, where = [], []
-    for i in np.sort(first):
-        sel = (pts[:, 0] == pts[i, 0]) & fit
-        sel = sel if sel.any() else pts[:, 0] == pts[i, 0]
-        rows.append(np.concatenate([pts[i, 0:3], pts[sel, 3:5].mean(axis=0),
-                                    meas[sel].mean(axis=0),
-                                    np.sqrt(np.mean(pts[sel, 7:9] ** 2, axis=0)),
-                                    [pts[sel, 9].sum()]]))
-        where.append(int(order[i]))
-    summary = {'readings': int(pts.shape[0]), 'points': int(uniq.size),
-               'passes': int(pts[:, 10].max()) if pts.size else 0,
-               'directions': sorted(int(d) for d in np.unique(pts[:, 11])),
-               'reference_visits': int(ref.shape[0]), 'drift': info,
-               'reversal': _reversal(pts, meas), 'repeatability': _spread(pts, meas)}
-    return np.array(rows).reshape(-1, len(COLUMNS)), where, summary
 
 
 def _combine_rows(a: np.ndarray, linenos: list[int], name: str, keep_drift: bool,

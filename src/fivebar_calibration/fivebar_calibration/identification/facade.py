@@ -41,7 +41,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fivebar_calibration.formats.sweep_csv import Sweep
 from fivebar_calibration.identification import methods as mth
 from fivebar_calibration.identification import model_fit as mf
 from fivebar_calibration.identification import param_sets as ps
@@ -57,6 +56,7 @@ from fivebar_calibration.identification.results import (
 )
 from fivebar_calibration.identification.solvers import iterative as itm
 from fivebar_calibration.identification.solvers import regression as reg
+from fivebar_calibration.sweep.record import Sweep
 from fivebar_interfaces_py.model import kinematics as kin
 from fivebar_interfaces_py.model import measurement as meas_eq
 

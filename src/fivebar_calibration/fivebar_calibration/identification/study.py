@@ -28,11 +28,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fivebar_calibration.formats.sweep_csv import Sweep, make_meta
 from fivebar_calibration.identification import facade
 from fivebar_calibration.identification import methods as mth
 from fivebar_calibration.identification import model_fit as mf
 from fivebar_calibration.identification import param_sets as ps
+from fivebar_calibration.sweep.record import Sweep, make_meta
 from fivebar_interfaces_py.model import kinematics as kin
 from fivebar_interfaces_py.model import measurement as meas_eq
 

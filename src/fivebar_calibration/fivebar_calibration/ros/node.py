@@ -41,12 +41,12 @@ from rclpy.task import Future
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from fivebar_calibration import settings as cfg
 from fivebar_calibration.formats.bag_write import BagRecorder
 from fivebar_calibration.formats.recording import bag_topics
 from fivebar_calibration.output import persist
 from fivebar_calibration.ros.rig import RosRig, ros_rig
 from fivebar_calibration.run import record as run_record
-from fivebar_calibration.run import settings as cfg
 from fivebar_calibration.run.procedure import Procedure
 from fivebar_calibration.run.progress import Run
 from fivebar_calibration.run.repeatability import Repeatability

@@ -45,14 +45,22 @@ from typing import Any
 
 import numpy as np
 
-from fivebar_calibration.formats import recording, sweep_csv
+from fivebar_calibration import settings as cfg
+from fivebar_calibration.formats import recording
 from fivebar_calibration.formats.sweep_csv import SweepWriter
 from fivebar_calibration.output import persist
 from fivebar_calibration.rig import rules
-from fivebar_calibration.rig.ports import DiagStatus, Rig, RigInfo, SampleSpec, Waits
+from fivebar_calibration.rig.ports import (
+    DiagStatus,
+    Rig,
+    RigInfo,
+    RobotPort,
+    SampleSpec,
+    SensorPort,
+    Waits,
+)
 from fivebar_calibration.run import adoption
 from fivebar_calibration.run import record as run_record
-from fivebar_calibration.run import settings as cfg
 from fivebar_calibration.run.progress import NOT_PREPARED, Log, Progress, Run
 from fivebar_calibration.states import (
     ADOPTING,
@@ -74,7 +82,7 @@ from fivebar_calibration.states import (
     answer_start,
 )
 from fivebar_calibration.sweep import plan as sweep_plan
-from fivebar_calibration.sweep import sampling
+from fivebar_calibration.sweep import practice, sampling
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics
 from fivebar_interfaces_py.model.kinematics import FiveBarParams
@@ -109,14 +117,6 @@ class Procedure:
         s = run.settings
         self.waits = Waits(run.cancel, s.discovery_timeout, s.service_timeout, s.home_timeout,
                            s.point_timeout, s.sample_timeout)
-
-    def _check_faults(self, label: str) -> None:
-        self.robot.check_faults(label)
-        self.sensor.check_faults(label)
-
-    def _confirm_no_break(self) -> None:
-        self.sensor.confirm_no_break()
-        self.robot.check_faults('the end of the measurements')
 
     # -- the whole run -------------------------------------------------------------------------
     def run_all(self) -> dict[str, Any]:
@@ -225,14 +225,14 @@ class Procedure:
         verify = run.planned.verify_points if s.adopt else np.zeros((0, 2))
         before = self._verify_points(VERIFY_BEFORE, 'held-out points, old parameters', verify,
                                      run.described.model)
-        self._confirm_no_break()
+        _confirm_no_break(self.robot, self.sensor)
         rep, sweep = self._identify(csv_path)
         values = rep.driver_parameters()
         self._adopt(values)
         after = self._verify_points(VERIFYING, 'held-out points, new parameters', verify,
                                     rep.params)
         if len(after):
-            self._confirm_no_break()
+            _confirm_no_break(self.robot, self.sensor)
         adoption.confirm(self.robot, run, self._log)
         arrivals = np.repeat(verify, len(s.practice().directions()), axis=0)
         run.result['verification'] = run_record.verification(run, arrivals, before, after, rep)
@@ -352,7 +352,7 @@ class Procedure:
         else:
             self._pair_start = self.run.last_reading
         if pre is not None:
-            self._check_faults(label)
+            _check_faults(self.robot, self.sensor, label)
             self.robot.move(pre, None, pre, self._tol(),
                            time.monotonic() + self.run.settings.point_timeout,
                            f'{label} (pre-travel)')
@@ -439,7 +439,7 @@ class Procedure:
         tol = self._tol()
         t0 = time.monotonic()
         deadline = t0 + s.point_timeout
-        self._check_faults(label)
+        _check_faults(self.robot, self.sensor, label)
         self.rec.command(joints, pose)
         q = self.robot.move(joints, pose, expected_q, tol, deadline, label)
         self.rec.arrival(q)
@@ -456,7 +456,7 @@ class Procedure:
             run.warnings.append(f'{label}: sampled again, {why}')
             reading = self.sensor.sample(self._spec(s.samples_per_point, 0.02), deadline, label)
         run.last_reading = (q - model.home, reading.mean.copy())
-        self._check_faults(label)
+        _check_faults(self.robot, self.sensor, label)
         try:
             self.robot.wait_at_rest(q, tol, 0.0, label)
         except RunError:
@@ -545,6 +545,17 @@ class Procedure:
         self.rec.close()
 
 
+def _check_faults(robot: RobotPort, sensor: SensorPort, label: str) -> None:
+    robot.check_faults(label)
+    sensor.check_faults(label)
+
+
+def _confirm_no_break(robot: RobotPort, sensor: SensorPort) -> None:
+    """No sensor break and no foreign geometry write up to the last measurement."""
+    sensor.confirm_no_break()
+    robot.check_faults('the end of the measurements')
+
+
 def _budget_per_point(s: cfg.Settings, rig: RigInfo, visits: list) -> float | None:
     """Wall time (s) one measurement should take: move (pre-travel moves included), settle
     and sampling dwell."""
@@ -560,7 +571,7 @@ def _budget_per_point(s: cfg.Settings, rig: RigInfo, visits: list) -> float | No
 def _reading_time(reading: sampling.Reading) -> float:
     """When a reading was taken (s): the mean of its samples' own stamps (the sensor's clock,
     the one its drift runs on), else this process's monotonic clock now."""
-    t = sweep_csv.stamp_time(reading.stamps)
+    t = practice.stamp_time(reading.stamps)
     return time.monotonic() if t is None else t
 
 
@@ -584,15 +595,15 @@ def _verify_text(v: sweep_plan.Visit, size: int) -> tuple[str, str]:
 
 def _drift_free(run: Run, state: str, rows: list) -> list:
     """The held-out readings ``rows`` [(q, reading)] of one verification with the drift removed
-    when drift correction is on, as the sweep's are (``sweep_csv.combine_readings``): the drift
+    when drift correction is on, as the sweep's are (``practice.combine_readings``): the drift
     seen at every reference visit so far (the sweep's and those around each verification),
     interpolated in time at each reading. What was removed goes to the result
     (``verification_drift``); readings without stamps are left as measured, and it says so."""
     s = run.settings
     if not (s.drift_correction and rows):
         return rows
-    info = run.result.setdefault('verification_drift', {'method': sweep_csv.DRIFT_METHOD})
-    times = [sweep_csv.stamp_time(r.stamps) for _, r in run.references + rows]
+    info = run.result.setdefault('verification_drift', {'method': practice.DRIFT_METHOD})
+    times = [practice.stamp_time(r.stamps) for _, r in run.references + rows]
     if len(run.references) < 2 or any(t is None for t in times):
         info[state] = {'removed': False, 'why': 'fewer than two reference visits or readings '
                                                 'without stamps: held-out readings as measured'}
@@ -601,7 +612,7 @@ def _drift_free(run: Run, state: str, rows: list) -> list:
     tr, order = t[:len(run.references)], np.argsort(t[:len(run.references)], kind='stable')
     ref = np.array([r.mean for _, r in run.references])[order]
     anchored = s.mode == 'displacement' and not len(s.practice().reference)
-    drift = sweep_csv.drift_at(tr[order], ref - (0.0 if anchored else ref[0]),
+    drift = practice.drift_at(tr[order], ref - (0.0 if anchored else ref[0]),
                                t[len(run.references):])
     size = np.linalg.norm(drift, axis=1)
     info[state] = {'removed': True, 'reference_visits': len(run.references),

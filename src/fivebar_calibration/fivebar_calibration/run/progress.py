@@ -17,8 +17,8 @@ from typing import TypeVar
 
 import numpy as np
 
+from fivebar_calibration import settings as cfg
 from fivebar_calibration.rig.ports import RigInfo
-from fivebar_calibration.run import settings as cfg
 from fivebar_calibration.states import PREPARING
 from fivebar_calibration.sweep import plan as sweep_plan
 

@@ -18,16 +18,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fivebar_calibration import settings as cfg
 from fivebar_calibration.formats import recording
-from fivebar_calibration.formats.sweep_csv import make_meta, read_sweep
+from fivebar_calibration.formats.sweep_csv import read_sweep
 from fivebar_calibration.output import exports, persist
 from fivebar_calibration.output import report as report_mod
 from fivebar_calibration.rig import rules
 from fivebar_calibration.rig.ports import DiagStatus, RigInfo
-from fivebar_calibration.run import settings as cfg
 from fivebar_calibration.states import CANCELLED, FAILED, FINAL, RunError
 from fivebar_calibration.sweep import sampling
 from fivebar_calibration.sweep.plan import SweepPlan
+from fivebar_calibration.sweep.record import make_meta
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics
 from fivebar_interfaces_py.model.kinematics import FiveBarParams

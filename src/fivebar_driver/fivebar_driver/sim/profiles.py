@@ -34,10 +34,10 @@ from typing import Any
 import numpy as np
 import yaml
 
+from fivebar_driver.share import SOURCE_ROOT, share_directories
 from fivebar_driver.sim import plant_errors
 from fivebar_interfaces_py.model.kinematics import NOMINAL, FiveBarParams
 
-PACKAGE = 'fivebar_driver'
 #: Half an index spacing (64 per revolution): the switch as far from any index as it can be.
 DEFAULT_SWITCH_OFFSET = math.pi / 64
 #: Power-on position below the switch, so that homing first drives toward it.
@@ -84,20 +84,9 @@ class SimProfile:
         return self.switch_angles - DEFAULT_START_BELOW_SWITCH
 
 
-def share_directories() -> list[Path]:
-    """Candidate ``share/fivebar_driver`` directories, in search order."""
-    dirs = []
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix and Path(prefix, 'share', 'ament_index', 'resource_index', 'packages',
-                           PACKAGE).is_file():
-            dirs.append(Path(prefix, 'share', PACKAGE))
-    return dirs
-
-
 def profile_directories() -> list[Path]:
     dirs = [d / 'config' / 'sim_profiles' for d in share_directories()]
-    # source checkout: <root>/src/fivebar_driver/fivebar_driver/profiles.py -> <root>/config
-    dirs.append(Path(__file__).resolve().parents[3] / 'config' / 'sim_profiles')
+    dirs.append(SOURCE_ROOT / 'config' / 'sim_profiles')   # a source checkout
     return [d for d in dirs if d.is_dir()]
 
 

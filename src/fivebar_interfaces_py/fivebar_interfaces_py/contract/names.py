@@ -101,7 +101,7 @@ P_SEED = 'seed'                          # int: noise seed, -1 = fresh entropy
 
 MODES = ('displacement', 'absolute')
 
-# Calibration node parameters (SI; units and ranges in fivebar_calibration.run.settings)
+# Calibration node parameters (SI; units and ranges in fivebar_calibration.settings)
 P_CAL_PLAN = 'plan'                      # 'grid' | 'list' | 'optimal'
 P_CAL_GRID_SIZE = 'grid_size'            # int, points per side
 P_CAL_HALF_WIDTH = 'half_width'          # double, m

@@ -298,7 +298,7 @@ def _estimate(detected: list[Cause], raw: dict[str, np.ndarray], labels: dict[st
 
 def for_sweep(sweep, params: kin.FiveBarParams, free, *, mode: str | None = None,
               rotation: float = 0.0, weighted: bool = True) -> Analysis:
-    """``analyse`` of a ``sweep_csv.Sweep`` fitted to ``params`` (rows in order of
+    """``analyse`` of a ``sweep.record.Sweep`` fitted to ``params`` (rows in order of
     measurement; a sweep-practice sweep whose readings all arrived along the approach direction
     has one direction per joint)."""
     mode = mode or sweep.mode

@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fivebar_calibration.formats.sweep_csv import Sweep
 from fivebar_calibration.identification import facade
 from fivebar_calibration.identification.analysis import statistics as st
+from fivebar_calibration.sweep.record import Sweep
 from fivebar_interfaces_py.model import kinematics as kin
 
 

@@ -53,7 +53,7 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from fivebar_driver.hardware.backend import BackendConfig, BackendError, MotorCommand, MotorState
 from fivebar_driver.hardware.cia402 import protocol as p402
-from fivebar_driver.sim.profiles import share_directories
+from fivebar_driver.share import SOURCE_PACKAGE, share_directories
 from fivebar_interfaces_py.contract.names import JOINT_NAMES
 
 # canopen and python-can log what goes wrong (an SDO abort, a callback's error) and, where the
@@ -683,7 +683,7 @@ def find_eds(name: str) -> str:
         return str(Path(name).expanduser())
     candidates = [d / 'config' / EDS_NAME for d in share_directories()]
     # a source checkout: <root>/src/fivebar_driver/fivebar_driver/cia402.py
-    candidates.append(Path(__file__).resolve().parents[1] / 'config' / EDS_NAME)
+    candidates.append(SOURCE_PACKAGE / 'config' / EDS_NAME)
     for path in candidates:
         if path.is_file():
             return str(path)
