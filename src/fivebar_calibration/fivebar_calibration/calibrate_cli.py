@@ -14,7 +14,7 @@ Exit codes: 0 calibrated; 1 refused or failed (the reason is printed); 2 bad arg
 start value (``-p grid_size:=4.0``: one line naming the parameter, no traceback); 3 the
 rig or the node was not found within ``--wait`` s; 130 interrupted and cancelled.
 
-Ctrl-C and SIGTERM are one and the same (issue 13): the run is cancelled (``--client``: the
+Ctrl-C and SIGTERM are one and the same: the run is cancelled (``--client``: the
 node's ``~/cancel``), the command waits (bounded: ``cli_outcome.settle_timeout``) for the node's
 final record of the run, and what it prints and its exit code come from that record
 (``cli_outcome.interrupted``): ``interrupted during sweeping: cancelled, nothing adopted`` (130),

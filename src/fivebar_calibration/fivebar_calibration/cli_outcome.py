@@ -1,6 +1,6 @@
 """What ``calibrate`` tells the user and its exit code, derived from the node's record of a run.
 
-Pure (no rclpy). One source of truth (issue 13): the words and the exit code after a run, and
+Pure (no rclpy). One source of truth: the words and the exit code after a run, and
 above all after an interrupt (Ctrl-C, SIGTERM, ``--timeout``), come from what the node recorded
 (``~/result``, the in-process ``last_result()``, the run's ``report.json``), never from what the
 command assumed would happen:

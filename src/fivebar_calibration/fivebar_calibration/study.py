@@ -1,6 +1,6 @@
 """Monte Carlo study of the identification under the paper's simulation conditions (IV.A).
 
-Conditions (REFERENCE.md): nominal e, l1, l2 = 25, 70, 100 mm, home 45 deg / 135 deg; true home
+Conditions (docs/paper.md): nominal e, l1, l2 = 25, 70, 100 mm, home 45 deg / 135 deg; true home
 40 deg / 140 deg; 8 x 8 grid +-25 mm around the nominal home point (64 points); noise sigma 0,
 0.01, 0.001 mm per axis; with or without dL = (de, dl1, dl2) = (-0.03, +0.03, -0.03) mm. The
 controller commands dq_i = I(P_d,i, nominal) - nominal home; the robot reaches

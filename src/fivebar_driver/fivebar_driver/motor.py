@@ -1,7 +1,7 @@
 """Incremental encoder, index pulses, home switch and homing of one motor (pure numpy).
 
 The physical angle ``phi`` of a motor is what the plant knows (rad, the joint angle of
-REFERENCE.md). The encoder knows only counts since its counter was last zeroed. Homing, as on the
+docs/paper.md). The encoder knows only counts since its counter was last zeroed. Homing, as on the
 paper's robot (section I): drive in the positive direction until the photoelectric switch
 triggers, go on to the next index pulse (64 per revolution), zero the counter there. The switch
 triggers with Gaussian noise, so homing is repeatable only while the switch keeps clear of every

@@ -1,6 +1,6 @@
 """What the driver and interferometer nodes share: main() with a clean stop, callback guards.
 
-Stopping (issue 13). rclpy's own signal handlers shut the context down at once, from a thread of
+Stopping. rclpy's own signal handlers shut the context down at once, from a thread of
 theirs, while a timer callback may be publishing: the log then ends in ``RCLError: Failed to
 publish: publisher's context is invalid`` or the executor's ``failed to initialize wait set``.
 ``run`` therefore starts rclpy without them and turns SIGINT and SIGTERM into a stop request

@@ -59,7 +59,7 @@ DEFAULT_INDEX_PERIOD = 2.0 * math.pi / 64
 #: Longest accepted lease, s (a day: longer is no lease but a forgotten adoption).
 MAX_LEASE = 86400.0
 
-#: Identity, record and lease of the calibration the driver runs on (issue 10).
+#: Identity, record and lease of the calibration the driver runs on.
 CALIBRATION_PARAMS = (
     ParamSpec(names.P_ROBOT_ID, '',
               'which robot this driver drives; a calibration made on another one is refused '

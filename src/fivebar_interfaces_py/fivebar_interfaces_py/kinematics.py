@@ -1,7 +1,7 @@
 """Five-bar robot model: parameters, forward/inverse kinematics, Jacobians, singularity measures.
 
 Pure numpy, no rclpy: shared by the driver (its controller and its simulated plant) and by the
-calibration library. Conventions are those of shared/REFERENCE.md:
+calibration library. Conventions (docs/paper.md):
 
 * base frame ``fivebar_base``: origin midway between the motor axes, motor 1 at (+e, 0),
   motor 2 at (-e, 0), x right, y away from the base;
@@ -289,7 +289,7 @@ def forward(
     q: np.ndarray, p: FiveBarParams = NOMINAL, margin: float = DEFAULT_SINGULARITY_MARGIN,
     classify: bool = True,
 ) -> KinematicsResult:
-    """End point C (..., 2) for absolute joint angles q (..., 2), assembly mode of REFERENCE.md.
+    """End point C (..., 2) for absolute joint angles q (..., 2), in the module's assembly mode.
 
     With ``classify=False`` the singularity measures are skipped (status only tells reach):
     fits evaluate the model many times and check singularities once, on the result.

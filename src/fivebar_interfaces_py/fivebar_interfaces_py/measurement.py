@@ -1,7 +1,7 @@
 """The interferometer's measurement equation, shared by the simulated sensor and the fit.
 
 Pure numpy. The interferometer frame is the base frame turned counter-clockwise by ``rotation``
-(rad), so a base-frame vector v reads R(rotation)^T v. Two models (REFERENCE.md, paper V.A):
+(rad), so a base-frame vector v reads R(rotation)^T v. Two models (docs/paper.md, paper V.A):
 
 * ``displacement``: m = R^T (P - P_zero), the beams zeroed with the end point at P_zero;
 * ``absolute``:     m = R^T P, base-frame positions as a registered tracker gives them.

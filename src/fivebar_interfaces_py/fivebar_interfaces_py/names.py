@@ -74,7 +74,7 @@ P_REFUSE_INDEX_RISK = 'refuse_index_risk'  # bool: refuse homing (true) or warn 
 P_SIM_PROFILE = 'sim_profile'            # string: simulation profile name or YAML path
 P_SIM_SEED = 'sim_seed'                  # int
 P_HOMING_VELOCITY = 'homing_velocity'    # double, rad/s
-# Calibration identity, record and lease (issue 10; docs in fivebar_driver.calibration_record)
+# Calibration identity, record and lease (docs in fivebar_driver.calibration_record)
 P_ROBOT_ID = 'robot_id'                  # string (read only): which robot this driver drives
 P_INDEX_SLIP_POLICY = 'index_slip_policy'  # SLIP_POLICIES
 P_CALIBRATION_ID = 'calibration_id'      # string: '' | CALIBRATION_MANUAL | the id

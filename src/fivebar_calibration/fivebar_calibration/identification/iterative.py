@@ -13,7 +13,7 @@ and the home is updated until the update is below ``tol`` (paper: 5e-4 rad). Two
   the method is nearly as accurate as the regression. In displacement mode h_i depends on the home
   only through P_i - P_zero, G is nearly singular (a pure home shift moves all points almost
   alike and the zero point with them) and the noise in E_G is amplified: it converges, but is
-  tens of times less accurate than the regression (REFERENCE.md; measured by ``study``).
+  tens of times less accurate than the regression (docs/paper.md; measured by ``study``).
 * ``'home_jacobian'``: the paper's literal update through the manipulator Jacobian at the home
   point, delta = -J_home^-1 E_G (rotated into the interferometer frame). It matches the
   sensitivity update in absolute mode; in displacement mode E_G hardly changes with the home, so

@@ -1,6 +1,6 @@
 """Residuals and analytic Jacobian of the measurement model w.r.t. a chosen set of free parameters.
 
-The model of one averaged interferometer reading (REFERENCE.md; ``fivebar_interfaces_py``'s
+The model of one averaged interferometer reading (docs/paper.md; ``fivebar_interfaces_py``'s
 ``kinematics.forward`` and ``measurement.to_measurement_frame``)::
 
     q_i = theta0 + dq_i,                  P_i = F(q_i, L)
