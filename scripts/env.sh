@@ -1,7 +1,7 @@
 # Source me: the fivebar environment (venv, workspace overlay, localhost-only DDS).
 # Respects ROS_AUTOMATIC_DISCOVERY_RANGE when the user set it. Puts the installed executables
 # (install/<pkg>/lib/<pkg>: calibrate, identify, study, driver, interferometer: the files
-# `ros2 run` starts) on PATH, so the README's bare `identify ...` works here too.
+# `ros2 run` starts) on PATH, so the documented bare `identify ...` works here too.
 _fivebar_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 _fivebar_path() { # prepend a folder to PATH once (sourcing twice adds nothing)
   case ":$PATH:" in *":$1:"*) ;; *) PATH="$1:$PATH" ;; esac

@@ -21,7 +21,7 @@ def calibrate_parser() -> argparse.ArgumentParser:
         prog='calibrate',
         description='fivebar calibration: run the node, calibrate once, or drive a running node. '
                     'ROS arguments (remaps, -p NAME:=VALUE, --params-file) go after --ros-args; '
-                    "the node's parameters are listed in the README and by ros2 param list.",
+                    "the node's parameters are listed in docs/nodes.md and by ros2 param list.",
         epilog='exit codes: 0 calibrated (also when an interrupt came too late to stop the run), '
                '1 refused, failed or outcome unknown, 2 bad arguments, 3 rig or node not found '
                'within --wait, 130 interrupted (Ctrl-C or SIGTERM: the run is cancelled, the '

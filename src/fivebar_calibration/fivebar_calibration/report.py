@@ -144,7 +144,7 @@ def verification_lines(result: Mapping[str, Any]) -> list[str]:
 
 #: The bench that measures how far the prediction is off on a robot with errors outside the
 #: model, and what it measured on the ``paper_realistic`` simulation (seed 0, 100 calibrations
-#: x 20 held-out poses; spread over blocks of 20 seeds in the README): held-out 95th-percentile
+#: x 20 held-out poses; the spread in docs/benchmarks.md): held-out 95th-percentile
 #: error / predicted 95 % radius ("radius") and the scale the 95 % ellipse needs to hold 95 %
 #: of the errors ("ellipse"). Cited, measured figures, not tuned ones.
 OPTIMISM_BENCH = 'python bench/bench_prediction_coverage.py --simulator paper_realistic'
