@@ -628,7 +628,8 @@ def test_hardware_commands_say_what_they_need():
 # -- the long runs, exactly as shown -------------------------------------------------------------
 
 def _mask(line: str) -> str:
-    """A printed line with what varies from run to run taken out: numbers and paths."""
+    """A printed line with what varies from run to run taken out: ids, paths and numbers."""
+    line = re.sub(r'\b[0-9a-f]{12}\b', '<id>', line)   # a calibration id
     line = re.sub(r'(?<!\w)/\S*', '<path>', line)
     return ' '.join(re.sub(r'\d+', '#', line).split())
 
@@ -643,6 +644,7 @@ def readme_excerpt() -> list[str]:
 def test_the_readme_excerpt_is_found_in_order_and_masks_only_what_varies():
     excerpt = [_mask(x) for x in readme_excerpt()]
     assert len(excerpt) > 20 and _mask('mean 1.0210 mm in /tmp/x/y') == 'mean #.# mm in <path>'
+    assert _mask('calibration id: 7c659dc1e32f') == _mask('calibration id: 0123456789ab')
     assert _in_order(excerpt, excerpt) and not _in_order(excerpt, excerpt[::-1])
 
 
