@@ -172,8 +172,13 @@ def test_the_verdict_inside_the_model_is_adequate():
     assert 0.7 < reduced < 1.3
 
 
-def test_a_verdict_without_patterns_keeps_the_larger_set():
+def test_a_verdict_without_an_analysis_keeps_the_larger_set_one_that_found_nothing_does_not():
     from fivebar_calibration.identification import statistics as st
     test = st.chi2_test(np.full(100, 5.0), 5)
-    ad = st.Adequacy.from_test(test, 'extended', SimpleNamespace(detected=[]))
+    ad = st.Adequacy.from_test(test, 'extended', None)
     assert not ad.adequate and ad.suggested_param_set == 'extended' and ad.causes == []
+    # the analysis tested the larger set and it explained nothing: no guess
+    ad = st.Adequacy.from_test(test, 'extended', SimpleNamespace(detected=[], available=True))
+    assert ad.suggested_param_set is None and 'the cause is unknown' in ad.text
+    ad = st.Adequacy.from_test(test, 'extended', rp.Analysis(False, message='too few points'))
+    assert ad.suggested_param_set is None and 'cannot be told: too few points' in ad.text

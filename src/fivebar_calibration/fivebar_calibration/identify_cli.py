@@ -275,10 +275,15 @@ def human(rep: facade.IdentificationReport, path: str, kf=None,
 def advice(rep: facade.IdentificationReport) -> list[str]:
     """The library's suggestions, phrased with this command's flags."""
     out = []
+    if rep.suggested_mode:   # the figures are in the report's warnings
+        out.append(f'the readings look like {rep.suggested_mode} mode, not {rep.mode}; try '
+                   f'--mode {rep.suggested_mode}')
     ad = rep.adequacy
     if ad is not None and not ad.adequate:
         again = {k: f"re-measure with the calibration node's {v}"
                  for k, v in run_record.REMEDY_FLAGS.items()}
+        again['remeasure'] = ('identify with --robust (a robust loss down-weights them), or '
+                              'measure the point(s) again')
         out.append(ad.text + run_record.remedies(ad.causes, again)
                    + (f'; try --params {ad.suggested_param_set}'
                       if ad.suggested_param_set else ''))

@@ -164,6 +164,8 @@ def identification(rep) -> dict[str, Any]:
 REMEDY_FLAGS = {
     'unidirectional_approach': f'-p {names.P_CAL_APPROACH}:=unidirectional',
     'drift_removal': f'-p {names.P_CAL_PASSES}:=3 -p {names.P_CAL_DRIFT_CORRECTION}:=true',
+    'remeasure': f'measure again (a new run), or -p {names.P_CAL_ROBUST}:=true (a robust loss '
+                 'down-weights them)',
 }
 
 

@@ -230,6 +230,7 @@ class _Run:
     preferred: str | None = None
     warnings: list[str] = field(default_factory=list)
     patterns: dict = field(default_factory=dict)   # residual_patterns.Analysis per method
+    mode_check: tuple[str, str] | None = None   # (the mode the readings look like, why)
 
     def identified_set(self) -> ps.ParamSet:
         """The set the preferred method frees (the iterative method frees the home only)."""
@@ -240,13 +241,18 @@ class _Run:
         best = self.methods.get(self.preferred or '')
         if best is None or best.chi2 is None:
             return None
-        if best.success and best.chi2.adequate is False and best.name not in self.patterns:
-            self.patterns[best.name] = rpat.for_fit(self.sweep, best.params, best.names,
-                                                    self.mode, best.frame_rotation or 0.0)
+        if best.chi2.adequate is False and best.name not in self.patterns:
+            # a failed or refused fit's residuals say nothing about what the model lacks
+            self.patterns[best.name] = rpat.for_fit(
+                self.sweep, best.params, best.names, self.mode, best.frame_rotation or 0.0
+            ) if best.success else rpat.Analysis(
+                False, message='the fit failed, so its residuals name no cause')
         return st.Adequacy.from_test(best.chi2, self.identified_set().larger,
                                      self.patterns.get(best.name))
 
     def finish(self, success: bool, message: str) -> IdentificationReport:
+        if not success and self.mode_check is not None:
+            message += f'; {self.mode_check[1]}'
         best = self.methods.get(self.preferred or '')
         pset = self.identified_set()
         if success:
@@ -260,7 +266,8 @@ class _Run:
             success, message, params, params.home, params.link_lengths, ext, rotation, ci95,
             self.before, after, self.methods, self.preferred, self.mode, self.param_set,
             self.nominal, self.sweep.n_points, self.weighting, self.info, self.warnings,
-            pset.name if success else None, self.adequacy())
+            pset.name if success else None, self.adequacy(),
+            self.mode_check[0] if self.mode_check else None)
         if not success and self.raise_on_refusal:
             raise IdentificationError(message, rep)
         return rep
@@ -308,6 +315,11 @@ def identify(
         return run.finish(False, 'measurement mode unknown: the sweep has no mode line and no '
                                  'mode was given')
     run.before = st.error_stats(target_errors(sweep, run.nominal, run.mode))
+    other = meas_eq.ABSOLUTE if run.mode == meas_eq.DISPLACEMENT else meas_eq.DISPLACEMENT
+    run.mode_check = rpat.mode_mismatch(
+        run.before, st.error_stats(target_errors(sweep, run.nominal, other)), run.mode)
+    if run.mode_check is not None:
+        run.warnings.append(run.mode_check[1])
     try:
         prob, run.weighting = build_problem(sweep, param_set, run.mode, run.nominal, weighted)
     except ValueError as exc:

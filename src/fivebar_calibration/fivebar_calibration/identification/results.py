@@ -83,6 +83,9 @@ class IdentificationReport:
     ``param_set`` is the set asked for, ``identified_set`` the one the adopted method freed
     (the iterative method frees the home only), None when refused. ``adequacy`` is the
     chi-square verdict of the adopted method's fit (None when no noise level is known).
+    ``suggested_mode`` is the measurement mode the readings look like when it is not the one
+    the fit used (``residual_patterns.mode_mismatch``; the reason is the first warning), else
+    None.
     """
 
     success: bool
@@ -106,6 +109,7 @@ class IdentificationReport:
     warnings: list[str] = field(default_factory=list)
     identified_set: str | None = None
     adequacy: st.Adequacy | None = None
+    suggested_mode: str | None = None
 
     @property
     def covariance(self) -> np.ndarray | None:
@@ -149,6 +153,7 @@ class IdentificationReport:
             'identifiability': (None if self.identifiability is None
                                 else self.identifiability.to_dict()),
             'adequacy': None if self.adequacy is None else self.adequacy.to_dict(),
+            'suggested_mode': self.suggested_mode,
             'methods': {k: v.to_dict() for k, v in self.methods.items()},
             'warnings': self.warnings,
             'units': {'angles': 'rad', 'lengths': 'm', 'variance': 'm^2'},

@@ -145,13 +145,15 @@ def chi2_test(normalized_resid: np.ndarray | None, n_free: int,
 class Adequacy:
     """The model-adequacy verdict of an identification, as data for each interface to phrase.
 
-    ``suggested_param_set`` names the registered set to try when the model is inadequate (None
-    when it is adequate, no larger set exists, or the residual pattern names a cause no larger
-    set models); ``text`` is a sentence without any flag. ``causes``: the likely unmodelled
+    ``suggested_param_set`` names the registered set to try when the model is inadequate: the
+    one the residual pattern's nested tests name (None when it is adequate, no larger set
+    exists, or the residual pattern names no larger set); ``text`` is a sentence without any
+    flag. ``causes``: the likely unmodelled
     causes the residual pattern suggests (``residual_patterns.Cause.to_dict()``, detected ones
     in the order selected: ``name``, ``cause``, ``share`` of the residual variance,
-    ``p_value``, ``estimates`` SI, ``remedy`` key, ``remedy_text``), empty when adequate or
-    none is detected.
+    ``p_value``, ``estimates`` SI with their ``uncertainty`` (1 sd), ``remedy`` key,
+    ``remedy_text``; a larger set's ``param_set`` and nested ``steps``, an outlier's
+    ``points``), empty when adequate or none is detected.
     """
 
     adequate: bool
@@ -169,8 +171,12 @@ class Adequacy:
         """The verdict of an available test (None otherwise); ``larger``: the next larger set;
         ``patterns``: the ``residual_patterns.Analysis`` of the fit's residuals (or None).
 
-        An inadequate model suggests ``larger`` unless the residual pattern names causes and
-        none of them is what a larger set frees (backlash is not removed by more lengths)."""
+        An inadequate model suggests the larger set the residual pattern names (the nested
+        tests' ``param_set`` of its ``larger_set`` cause), else none: a pattern outside every
+        set (backlash is not removed by more lengths), an analysis that names no cause (the
+        larger sets were tested and explain nothing) and one that could not be made (it cannot
+        tell) suggest no set on a guess. Without an analysis (``patterns`` None) the next
+        larger set is suggested, as the only thing left to try."""
         if not test.available:
             return None
         # an available test has all its figures
@@ -178,14 +184,22 @@ class Adequacy:
         assert test.reduced is not None
         text, suggest = test.message, None if test.adequate else larger
         found = list(patterns.detected) if patterns is not None and not test.adequate else []
-        if found:
-            text += '; the residuals suggest ' + '; '.join(c.evidence() for c in found)
-            if not any(c.name == 'larger_set' for c in found):
-                suggest = None
-                text += ' (a larger parameter set does not model it)' if larger else ''
+        if patterns is not None and not test.adequate:
+            suggest = next((getattr(c, 'param_set', None) or larger for c in found
+                            if c.name == 'larger_set'), None)
+            if found:
+                text += '; the residuals suggest ' + '; '.join(c.evidence() for c in found)
+                if suggest is None and larger:
+                    text += ' (a larger parameter set does not model it)'
+            elif getattr(patterns, 'available', True):
+                text += ('; no residual pattern tested (a larger parameter set, direction, '
+                         'once per revolution, time, beam scale, a single point) explains it: '
+                         'the cause is unknown')
+            else:
+                text += f'; the cause cannot be told: {patterns.message}'
         if not test.adequate and larger is None:
             text += '; errors outside even the largest model remain' + (
-                '' if found else ' (backlash, elasticity, a misaligned mirror?)')
+                ' (backlash, elasticity, a misaligned mirror?)' if patterns is None else '')
         return cls(bool(test.adequate), float(test.chi2), int(test.dof), float(test.p_value),
                    float(test.reduced), suggest, text, [c.to_dict() for c in found])
 
