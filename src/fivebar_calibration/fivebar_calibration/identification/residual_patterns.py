@@ -388,15 +388,9 @@ def analyse(resid: np.ndarray, dq: np.ndarray, params: kin.FiveBarParams, *, mod
     a_fit = mf.model_jacobian(prob.x0, prob).reshape(2 * n, -1)
     offsets = np.tile(np.eye(2), (n, 1)) if mode == meas_eq.DISPLACEMENT else np.zeros((2 * n, 0))
     a = np.hstack([a_fit, offsets])   # the zero point's own error offsets every reading
-    q = dq + params.home
-    c = kin.forward(q, params, classify=False).values
-    jac = kin.jacobian(q, params, c)
     t = np.arange(n, dtype=float) if times is None else np.asarray(times, dtype=float)
     d = motion_directions(dq, zero_dq) if directions is None else np.asarray(directions, float)
-    fields = _basis_fields(q, jac, c, dq, mf.predict(prob.x0, prob), t - t[0], d,
-                           meas_eq.rotation_matrix(rotation))
-    labels = {k: lab for k, (lab, _) in fields.items()}
-    raw = {k: np.column_stack([f.ravel() for f in fl]) for k, (_, fl) in fields.items()}
+    labels, raw = _raw_bases(prob, params, dq, t - t[0], d, rotation)
     chain = larger_sets(free)
     set_jac = {}
     for name in chain:
@@ -416,26 +410,10 @@ def analyse(resid: np.ndarray, dq: np.ndarray, params: kin.FiveBarParams, *, mod
                                        'residual-pattern analysis')
     picks, _ = _select(r, dof0, {k: b for k, b in bases.items() if b.shape[1]}, alpha,
                        min_share, qa)
-    causes = []
-    for k, b in bases.items():
-        alone = float(np.sum((b.T @ r) ** 2)) / total if b.shape[1] else 0.0
-        causes.append(Cause(k, CAUSES[k], alone, remedy=REMEDY_OF[k],
-                            remedy_text=REMEDIES[REMEDY_OF[k]]))
-    by_name = {cs.name: cs for cs in causes}
-    points = [pk.point for pk in picks if pk.point is not None]
-    if points:
-        e = np.zeros((2 * n, 2 * len(points)))
-        for j, row in enumerate(points):
-            e[2 * row, 2 * j] = e[2 * row + 1, 2 * j + 1] = 1.0
-        raw[OUTLIER] = e
-        ub = _orth(_project_out(e, qa))
-        out = Cause(OUTLIER, CAUSES[OUTLIER], float(np.sum((ub.T @ r) ** 2)) / total,
-                    remedy=REMEDY_OF[OUTLIER], remedy_text=REMEDIES[REMEDY_OF[OUTLIER]])
-        lab = np.arange(n) if point_labels is None else np.asarray(point_labels)
-        out.points = [int(lab[row]) for row in points]
-        labels[OUTLIER] = [f'point {p}{ax}' for p in out.points for ax in ('x', 'y')]
-        causes.append(out)
-        by_name[OUTLIER] = out
+    by_name = {k: Cause(k, CAUSES[k], float(np.sum((b.T @ r) ** 2)) / total if b.shape[1]
+                        else 0.0, remedy=REMEDY_OF[k], remedy_text=REMEDIES[REMEDY_OF[k]])
+               for k, b in bases.items()}
+    _outlier_cause(picks, r, qa, point_labels, raw, labels, by_name)
     order: list[str] = []
     for pk in picks:
         cs = by_name[pk.name]
@@ -450,17 +428,11 @@ def analyse(resid: np.ndarray, dq: np.ndarray, params: kin.FiveBarParams, *, mod
         cols[pk.name].append(pk.cols)
     named_set = None
     if LARGER in cols:   # which larger set: the nested tests, given the other causes
-        others = _orth(np.hstack([np.zeros((2 * n, 0))] + [c for k, v in cols.items()
-                                                            if k != LARGER for c in v]))
         chain_bases = {k: _orth(_project_out(set_jac[k][0] * w[:, None], qa)) for k in chain}
-        k_named, steps, share, p, ucols = _nested(r, dof0, others, chain, chain_bases, alpha,
-                                                  min_share)
-        named_set = chain[k_named]
-        lc = by_name[LARGER]
-        lc.share, lc.p_value, lc.steps, lc.param_set = share, p, steps, named_set
-        lc.alone = float(np.sum((chain_bases[named_set].T @ r) ** 2)) / total
-        lc.cause = _larger_text(free, prob.names, named_set, set_jac[named_set][1])
-        cols[LARGER] = [ucols]
+        named_set = _name_larger(by_name[LARGER], r, dof0, cols, chain, chain_bases, alpha,
+                                 min_share)
+        by_name[LARGER].cause = _larger_text(free, prob.names, named_set,
+                                             set_jac[named_set][1])
     detected = [by_name[k] for k in order]
     everything = _orth(np.hstack([np.zeros((2 * n, 0))] + [c for v in cols.values() for c in v]))
     explained = float(np.sum((everything.T @ r) ** 2)) / total if picks else 0.0
@@ -470,6 +442,58 @@ def analyse(resid: np.ndarray, dq: np.ndarray, params: kin.FiveBarParams, *, mod
     return Analysis(True, detected + [by_name[k] for k in rest], explained,
                     'no pattern explains the residuals' if not picks else
                     '; '.join(cs.evidence() for cs in detected))
+
+
+def _raw_bases(prob: mf.FitProblem, params: kin.FiveBarParams, dq: np.ndarray, t: np.ndarray,
+               d: np.ndarray, rotation: float,
+               ) -> tuple[dict[str, list[str]], dict[str, np.ndarray]]:
+    """(column labels, reading fields (2N, k) SI) of the causes outside the parameter sets."""
+    q = dq + params.home
+    c = kin.forward(q, params, classify=False).values
+    jac = kin.jacobian(q, params, c)
+    fields = _basis_fields(q, jac, c, dq, mf.predict(prob.x0, prob), t, d,
+                           meas_eq.rotation_matrix(rotation))
+    labels = {k: lab for k, (lab, _) in fields.items()}
+    raw = {k: np.column_stack([f.ravel() for f in fl]) for k, (_, fl) in fields.items()}
+    return labels, raw
+
+
+def _outlier_cause(picks: list[_Pick], r: np.ndarray, qa: np.ndarray, point_labels,
+                   raw: dict[str, np.ndarray], labels: dict[str, list[str]],
+                   by_name: dict[str, Cause]) -> None:
+    """The outlier cause of the points the selection picked (its basis and labels added to
+    ``raw`` and ``labels``), none when it picked none."""
+    points = [pk.point for pk in picks if pk.point is not None]
+    if not points:
+        return
+    n = r.size // 2
+    e = np.zeros((2 * n, 2 * len(points)))
+    for j, row in enumerate(points):
+        e[2 * row, 2 * j] = e[2 * row + 1, 2 * j + 1] = 1.0
+    raw[OUTLIER] = e
+    ub = _orth(_project_out(e, qa))
+    out = Cause(OUTLIER, CAUSES[OUTLIER], float(np.sum((ub.T @ r) ** 2)) / float(r @ r),
+                remedy=REMEDY_OF[OUTLIER], remedy_text=REMEDIES[REMEDY_OF[OUTLIER]])
+    lab = np.arange(n) if point_labels is None else np.asarray(point_labels)
+    out.points = [int(lab[row]) for row in points]
+    labels[OUTLIER] = [f'point {p}{ax}' for p in out.points for ax in ('x', 'y')]
+    by_name[OUTLIER] = out
+
+
+def _name_larger(lc: Cause, r: np.ndarray, dof0: int, cols: dict[str, list[np.ndarray]],
+                 chain: list[str], chain_bases: dict[str, np.ndarray], alpha: float,
+                 min_share: float) -> str:
+    """The larger set the nested tests name (given the other causes detected), written into
+    the ``larger_set`` cause ``lc`` (share, p, tests, alone) and its columns into ``cols``."""
+    others = _orth(np.hstack([np.zeros((r.size, 0))] + [c for k, v in cols.items()
+                                                         if k != LARGER for c in v]))
+    k_named, steps, share, p, ucols = _nested(r, dof0, others, chain, chain_bases, alpha,
+                                              min_share)
+    named = chain[k_named]
+    lc.share, lc.p_value, lc.steps, lc.param_set = share, p, steps, named
+    lc.alone = float(np.sum((chain_bases[named].T @ r) ** 2)) / float(r @ r)
+    cols[LARGER] = [ucols]
+    return named
 
 
 def _larger_text(free, fit_names, named: str, set_names) -> str:
