@@ -49,7 +49,7 @@ from fivebar_interfaces_py import kinematics as kin
 from fivebar_interfaces_py import measurement as meas_eq
 from fivebar_interfaces_py import names
 
-from . import bag_read, exports, persist, run_record
+from . import bag_read, exports, persist, report, run_record, sampling
 from .cli_args import split_args
 from .identification import facade, methods, param_sets, validation
 from .sweep_csv import Sweep, SweepFileError, read_sweep
@@ -194,26 +194,11 @@ def _stats_line(label: str, st: dict) -> str:
 
 
 def practice_lines(practice: dict | None) -> list[str]:
-    """The sweep practice of a sweep (drift, reversal, pass-to-pass spread), for people."""
-    if not practice:
-        return []
-    out = [f'  sweep practice: {practice["readings"]} readings of {practice["points"]} points, '
-           f'{practice["passes"]} pass(es), {practice["reference_visits"]} reference visits']
-    drift = practice.get('drift')
-    if drift:
-        rate = ', '.join(f'{v * 1e6:.4g}' for v in drift['rate'])
-        total = ', '.join(f'{v * 1e6:.4g}' for v in drift['total'])
-        out.append(f'  drift at the reference: {total} um over {drift["span"]:.4g} s (rate '
-                   f'{rate} um/s), ' + ('removed' if drift['removed'] else 'kept (--keep-drift)'))
-    rev = practice.get('reversal')
-    if rev:
-        out.append(f'  reversal error: mean {rev["mean"] * 1e6:.4g} um, max '
-                   f'{rev["max"] * 1e6:.4g} um over {len(rev["points"])} points')
-    spread = practice.get('repeatability')
-    if spread:
-        out.append(f'  pass-to-pass spread: rms {spread["rms"] * 1e6:.4g} um, max '
-                   f'{spread["max"] * 1e6:.4g} um')
-    return out + ['']
+    """The sweep practice of a sweep (drift, reversal, pass-to-pass spread), for people: the
+    report's phrasing (``report.practice_lines``), a drift kept said with this command's
+    flag."""
+    lines = report.practice_lines(practice, kept='kept (--keep-drift)')
+    return [f'  sweep practice: {lines[0]}'] + [f'  {ln}' for ln in lines[1:]] if lines else []
 
 
 def human(rep: facade.IdentificationReport, path: str, kf=None,
@@ -250,7 +235,6 @@ def human(rep: facade.IdentificationReport, path: str, kf=None,
     out.append('')
     out.append(f'  {"position error (mm)":22s} {"mean":>10s} {"max":>10s} {"var (mm^2)":>12s} '
                f'{"rms":>10s}')
-    out += practice_lines(sweep_practice)
     out.append(_stats_line('before', rep.before))
     for name, m in rep.methods.items():
         out.append(_stats_line(f'after {name}', m.after))
@@ -258,6 +242,9 @@ def human(rep: facade.IdentificationReport, path: str, kf=None,
         out.append(_stats_line(f'held-out ({len(kf.folds)}-fold)', kf.test_after)
                    if kf.success else f'  held-out: {kf.message}')
     out.append('')
+    practice = practice_lines(sweep_practice)   # below the table, never inside it
+    if practice:
+        out += practice + ['']
     if rep.success:
         h = rep.home_position
         out.append(f'identified: home_position [{h[0]:.9f}, {h[1]:.9f}] rad, link_lengths '
@@ -335,6 +322,11 @@ def _run(args):
                   robust=args.robust, weighted=not args.unweighted, solver=args.solver)
     rep = facade.identify(sweep, **kwargs)
     kf = validation.kfold(sweep, k=args.kfold, **kwargs) if args.kfold and rep.success else None
+    if kf is not None and kf.success:   # the node's warning for its held-out points
+        warning = run_record.held_out_warning(
+            kf.test_after.get('mean'), sampling.noise_floor(sweep.std, sweep.n_samples))
+        if warning:
+            rep.warnings.append(f'{warning} ({args.kfold}-fold cross-validation)')
     text = _export(args, rep, sweep, nominal or sweep.nominal, mode) if args.export else None
     return rep, kf, text, sweep.practice
 

@@ -330,7 +330,12 @@ class Procedure:
             self.port.confirm_no_break()
         adoption.confirm(self.port, run, self._log)
         arrivals = np.repeat(verify, len(s.practice().directions()), axis=0)
-        run.result['verification'] = run_record.verification(run, arrivals, before, after, rep)
+        ver = run.result['verification'] = run_record.verification(run, arrivals, before,
+                                                                   after, rep)
+        warning = run_record.held_out_warning((ver.get('after') or {}).get('mean'),
+                                              ver.get('noise_floor'))
+        if warning:
+            self._warn(warning)
         run.result['message'] = run_record.summary(run, values)
         self._persist(values, sweep, rep)
 

@@ -23,8 +23,8 @@ from fivebar_interfaces_py import measurement
 from fivebar_interfaces_py.kinematics import FiveBarParams
 
 __all__ = ['error_stats', 'markdown', 'measured_positions', 'parameter_rows',
-           'predicted_readings', 'prediction_errors', 'prediction_lines', 'table_rows',
-           'table_text', 'verification_lines']
+           'practice_lines', 'predicted_readings', 'prediction_errors', 'prediction_lines',
+           'table_rows', 'table_text', 'verification_lines']
 
 MM = 1e3
 UM = 1e6
@@ -120,6 +120,33 @@ def parameter_rows(result: Mapping[str, Any]) -> list[list[str]]:
                 if interval is not None and len(interval) == 2 else '-')
         rows.append([name, _f(value, scale, 6), text, unit])
     return rows
+
+
+def practice_lines(practice: Mapping[str, Any] | None, kept: str = 'kept') -> list[str]:
+    """The sweep practice's results (``sweep_csv.Sweep.practice``, the result's
+    ``sweep_practice``, m and s): readings, passes, the drift at the reference, the reversal
+    error and the pass-to-pass spread, in µm; [] without practice. The one phrasing the
+    console, report.md and ``identify`` share; ``kept``: how a drift not removed is said."""
+    if not practice:
+        return []
+    out = [f'{practice["readings"]} readings of {practice["points"]} points, '
+           f'{practice["passes"]} pass(es), {practice["reference_visits"]} reference visits']
+    drift = practice.get('drift')
+    if drift:
+        rate = ', '.join(_f(v, UM, 4) for v in drift['rate'])
+        total = ', '.join(_f(v, UM, 2) for v in drift['total'])
+        out.append(f'drift at the reference since {drift.get("since", "the first visit")}: '
+                   f'{total} µm over {_f(drift["span"], 1.0, 1)} s (rate {rate} µm/s), '
+                   + ('removed' if drift['removed'] else kept))
+    rev = practice.get('reversal')
+    if rev:
+        out.append(f'reversal error: mean {_f(rev["mean"], UM, 2)} µm, max '
+                   f'{_f(rev["max"], UM, 2)} µm over {len(rev["points"])} points')
+    spread = practice.get('repeatability')
+    if spread:
+        out.append(f'pass-to-pass spread: rms {_f(spread["rms"], UM, 2)} µm, max '
+                   f'{_f(spread["max"], UM, 2)} µm')
+    return out
 
 
 def verification_lines(result: Mapping[str, Any]) -> list[str]:
@@ -231,7 +258,8 @@ def record_lines(result: Mapping[str, Any]) -> list[str]:
 
 
 def table_text(result: Mapping[str, Any]) -> str:
-    """Plain-text report: header line, Table III analogue, parameters, verification, files."""
+    """Plain-text report: header line, Table III analogue, sweep practice, parameters,
+    verification, files."""
     head = (f'fivebar calibration of {result.get("driver", "?")}: {result.get("points", 0)} points'
             f' ({result.get("plan", "?")}), {result.get("mode", "?")} mode, method '
             f'{result.get("method", "?")}, parameters {result.get("param_set", "?")}')
@@ -243,6 +271,9 @@ def table_text(result: Mapping[str, Any]) -> str:
     if result.get('sweep_errors'):
         out += ['', 'position error on the sweep points (Table III analogue):',
                 _columns(table_rows(result))]
+    practice = practice_lines(result.get('sweep_practice'))
+    if practice:
+        out += ['', 'sweep practice:'] + [f'  {line}' for line in practice]
     if result.get('identified'):
         out += ['', 'identified values:', _columns(parameter_rows(result))]
     offsets = home_offset_rows(result)
@@ -289,6 +320,9 @@ def markdown(result: Mapping[str, Any], plots: Mapping[str, str] | None = None) 
     if result.get('sweep_errors'):
         out += ['', '## Position error on the sweep points (Table III analogue)', '',
                 _md_table(table_rows(result))]
+    practice = practice_lines(result.get('sweep_practice'))
+    if practice:
+        out += ['', '## Sweep practice', ''] + [f'- {line}' for line in practice]
     if result.get('identified'):
         out += ['', '## Identified values', '', _md_table(parameter_rows(result))]
     offsets = home_offset_rows(result)

@@ -253,6 +253,30 @@ def verification(run: Run, points: np.ndarray, before: list, after: list,
     }
 
 
+#: A held-out mean error above this many times the noise floor of one averaged reading is
+#: warned about. On a model the data accept the ratio is about 1 (0.74-1.15 in the README's
+#: runs of paper_experiment; the mean over a few held-out points scatters by some 20 %), so
+#: 3 x lies far outside the noise, while what limits a robot with errors outside the model
+#: (backlash, pin clearance, drift) or with a point measured wrong shows as several times
+#: more (10.7 x on a bidirectional run of paper_realistic).
+HELD_OUT_FLOOR_RATIO = 3.0
+HELD_OUT_WARNING = 'held-out mean error'
+
+
+def held_out_warning(mean: float | None, floor: float | None) -> str | None:
+    """The warning for a held-out mean error (m) far above the noise floor (m) of one
+    averaged reading (more than ``HELD_OUT_FLOOR_RATIO`` times), else None."""
+    if mean is None or not floor or not (math.isfinite(mean) and math.isfinite(floor)):
+        return None
+    ratio = mean / floor
+    if ratio <= HELD_OUT_FLOOR_RATIO:
+        return None
+    return (f'{HELD_OUT_WARNING} {mean * 1e6:.3g} µm is {ratio:.1f} x the noise floor of one '
+            f'averaged reading ({floor * 1e6:.3g} µm; warned above {HELD_OUT_FLOOR_RATIO:g} '
+            'x): the calibrated robot is limited by errors outside the model (backlash, pin '
+            "clearance, drift) or a point measured wrong, not by the readings' noise")
+
+
 def summary(run: Run, values: Mapping[str, list[float]]) -> str:
     """The one line a successful run ends with."""
     home = values[names.P_HOME_POSITION]
@@ -265,6 +289,9 @@ def summary(run: Run, values: Mapping[str, list[float]]) -> str:
     text += '; adopted' if run.adopted else '; not adopted (adopt false)'
     if any(w.startswith('model inadequate') for w in run.warnings):
         text += '; WARNING: model inadequate (see warnings)'
+    if any(w.startswith(HELD_OUT_WARNING) for w in run.warnings):
+        ratio = ver.get('ratio_to_floor') or math.nan
+        text += f'; WARNING: held-out error {ratio:.1f} x the noise floor (see warnings)'
     return text
 
 
