@@ -619,9 +619,7 @@ class Procedure:
         run.state = state
         run.result['message'] = message or state
         if run.run_dir is not None:
-            run.result.setdefault('files', {}).update(
-                report_md=str(run.folder / persist.REPORT_MD),
-                report_json=str(run.folder / persist.REPORT_JSON))
+            run_record.list_reports(run)
         result = run_record.result_dict(run, success, self.node)
         if run.run_dir is not None:
             if success:
@@ -632,6 +630,8 @@ class Procedure:
                     run_record.write_reports(run, result, {})
                 except OSError as exc:
                     self._log('warn', f'report not written: {exc.strerror or exc}')
+                    run_record.unlist_reports(run)   # the record lists only files written
+                    result = run_record.result_dict(run, success, self.node)
         run.result['_final'] = result
         self._log('info' if success else 'warn' if state == CANCELLED else 'error',
                   run.result['message'])

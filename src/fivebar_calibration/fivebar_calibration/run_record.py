@@ -362,8 +362,10 @@ def persist_calibration(run: Run, values: Mapping[str, list[float]]) -> None:
                  'git_commit': prov['git_commit'], 'config_hash': prov['config_hash'],
                  'method': s.method, 'param_set': s.param_set, 'points': run.planned.size,
                  'run': str(run.folder)})
-    main, copy = persist.write_calibration(run.base, text, run.stamp)
+    # the run's own copy first and calibration.yaml last: a disk that fills up on the way
+    # leaves the old calibration.yaml as it was; each file is listed once it is written
     persist.atomic_write(run.folder / persist.CALIBRATION_FILE, text)
+    main, copy = persist.write_calibration(run.base, text, run.stamp)
     run.result['files'].update(calibration_yaml=str(main), history_copy=str(copy))
 
 
@@ -453,10 +455,33 @@ def persist_outputs(run: Run, values: Mapping[str, list[float]], sweep, rep,
     return plots
 
 
+REPORT_FILES = {'report_md': persist.REPORT_MD, 'report_json': persist.REPORT_JSON}
+
+
+def list_reports(run: Run) -> None:
+    """report.md and report.json in the run's ``files`` (they list themselves: written from
+    the result that lists them)."""
+    run.result.setdefault('files', {}).update(
+        {key: str(run.folder / name) for key, name in REPORT_FILES.items()})
+
+
+def unlist_reports(run: Run) -> None:
+    """report.md and report.json out of the run's ``files``: they could not be written."""
+    for key in REPORT_FILES:
+        run.result.get('files', {}).pop(key, None)
+
+
 def write_reports(run: Run, result: Mapping[str, Any], plots: Mapping[str, str]) -> None:
-    """report.md and report.json in the run's folder (OSError when they cannot be)."""
-    persist.atomic_write(run.folder / persist.REPORT_MD, report_mod.markdown(result, plots))
-    persist.write_json(run.folder / persist.REPORT_JSON, result)
+    """report.md and report.json in the run's folder; OSError when they cannot be, and then
+    neither is left behind (one written before the error, or by an earlier attempt of the same
+    run, would list the other or tell an outcome the run did not have)."""
+    try:
+        persist.atomic_write(run.folder / persist.REPORT_MD, report_mod.markdown(result, plots))
+        persist.write_json(run.folder / persist.REPORT_JSON, result)
+    except OSError:
+        for name in REPORT_FILES.values():
+            (run.folder / name).unlink(missing_ok=True)
+        raise
     # a run leaves reference cycles behind (matplotlib figures above all, closed but not
     # freed): collect them now, so that back-to-back runs hold steady memory
     # (bench/bench_soak.py: +17 % over 20 runs without this)
