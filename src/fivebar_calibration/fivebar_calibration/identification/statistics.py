@@ -148,9 +148,9 @@ class Adequacy:
     ``suggested_param_set`` names the registered set to try when the model is inadequate: the
     one the residual pattern's nested tests name (None when it is adequate, no larger set
     exists, or the residual pattern names no larger set); ``text`` is a sentence without any
-    flag. ``causes``: the likely unmodelled
-    causes the residual pattern suggests (``residual_patterns.Cause.to_dict()``, detected ones
-    in the order selected: ``name``, ``cause``, ``share`` of the residual variance,
+    flag. ``causes``: the likely unmodelled causes the residual pattern suggests
+    (``residual_patterns.Cause.to_dict()``, detected ones in the order selected: ``name``,
+    ``cause``, ``share`` of the residual variance,
     ``p_value``, ``estimates`` SI with their ``uncertainty`` (1 sd), ``remedy`` key,
     ``remedy_text``; a larger set's ``param_set`` and nested ``steps``, an outlier's
     ``points``), empty when adequate or none is detected.
