@@ -235,7 +235,12 @@ class Procedure:
             _confirm_no_break(self.robot, self.sensor)
         adoption.confirm(self.robot, run, self._log)
         arrivals = np.repeat(verify, len(s.practice().directions()), axis=0)
-        run.result['verification'] = run_record.verification(run, arrivals, before, after, rep)
+        ver = run.result['verification'] = run_record.verification(run, arrivals, before,
+                                                                   after, rep)
+        warning = run_record.held_out_warning((ver.get('after') or {}).get('mean'),
+                                              ver.get('noise_floor'))
+        if warning:
+            self._warn(warning)
         run.result['message'] = run_record.summary(run, values)
         self._persist(values, sweep, rep)
 
@@ -523,9 +528,7 @@ class Procedure:
         run.state = state
         run.result['message'] = message or state
         if run.run_dir is not None:
-            run.result.setdefault('files', {}).update(
-                report_md=str(run.folder / persist.REPORT_MD),
-                report_json=str(run.folder / persist.REPORT_JSON))
+            run_record.list_reports(run)
         result = run_record.result_dict(run, success, self.node)
         if run.run_dir is not None:
             if success:
@@ -536,6 +539,8 @@ class Procedure:
                     run_record.write_reports(run, result, {})
                 except OSError as exc:
                     self._log('warn', f'report not written: {exc.strerror or exc}')
+                    run_record.unlist_reports(run)   # the record lists only files written
+                    result = run_record.result_dict(run, success, self.node)
         run.result['_final'] = result
         self._log('info' if success else 'warn' if state == CANCELLED else 'error',
                   run.result['message'])

@@ -169,6 +169,8 @@ def identification(rep) -> dict[str, Any]:
 REMEDY_FLAGS = {
     'unidirectional_approach': f'-p {names.P_CAL_APPROACH}:=unidirectional',
     'drift_removal': f'-p {names.P_CAL_PASSES}:=3 -p {names.P_CAL_DRIFT_CORRECTION}:=true',
+    'remeasure': f'measure again (a new run), or -p {names.P_CAL_ROBUST}:=true (a robust loss '
+                 'down-weights them)',
 }
 
 
@@ -256,6 +258,30 @@ def verification(run: Run, points: np.ndarray, before: list, after: list,
     }
 
 
+#: A held-out mean error above this many times the noise floor of one averaged reading is
+#: warned about. On a model the data accept the ratio is about 1 (0.74-1.15 in the README's
+#: runs of paper_experiment; the mean over a few held-out points scatters by some 20 %), so
+#: 3 x lies far outside the noise, while what limits a robot with errors outside the model
+#: (backlash, pin clearance, drift) or with a point measured wrong shows as several times
+#: more (10.7 x on a bidirectional run of paper_realistic).
+HELD_OUT_FLOOR_RATIO = 3.0
+HELD_OUT_WARNING = 'held-out mean error'
+
+
+def held_out_warning(mean: float | None, floor: float | None) -> str | None:
+    """The warning for a held-out mean error (m) far above the noise floor (m) of one
+    averaged reading (more than ``HELD_OUT_FLOOR_RATIO`` times), else None."""
+    if mean is None or not floor or not (math.isfinite(mean) and math.isfinite(floor)):
+        return None
+    ratio = mean / floor
+    if ratio <= HELD_OUT_FLOOR_RATIO:
+        return None
+    return (f'{HELD_OUT_WARNING} {mean * 1e6:.3g} µm is {ratio:.1f} x the noise floor of one '
+            f'averaged reading ({floor * 1e6:.3g} µm; warned above {HELD_OUT_FLOOR_RATIO:g} '
+            'x): the calibrated robot is limited by errors outside the model (backlash, pin '
+            "clearance, drift) or a point measured wrong, not by the readings' noise")
+
+
 def summary(run: Run, values: Mapping[str, list[float]]) -> str:
     """The one line a successful run ends with."""
     home = values[names.P_HOME_POSITION]
@@ -268,6 +294,9 @@ def summary(run: Run, values: Mapping[str, list[float]]) -> str:
     text += '; adopted' if run.adopted else '; not adopted (adopt false)'
     if any(w.startswith('model inadequate') for w in run.warnings):
         text += '; WARNING: model inadequate (see warnings)'
+    if any(w.startswith(HELD_OUT_WARNING) for w in run.warnings):
+        ratio = ver.get('ratio_to_floor') or math.nan
+        text += f'; WARNING: held-out error {ratio:.1f} x the noise floor (see warnings)'
     return text
 
 
@@ -338,8 +367,10 @@ def persist_calibration(run: Run, values: Mapping[str, list[float]]) -> None:
                  'git_commit': prov['git_commit'], 'config_hash': prov['config_hash'],
                  'method': s.method, 'param_set': s.param_set, 'points': run.planned.size,
                  'run': str(run.folder)})
-    main, copy = persist.write_calibration(run.base, text, run.stamp)
+    # the run's own copy first and calibration.yaml last: a disk that fills up on the way
+    # leaves the old calibration.yaml as it was; each file is listed once it is written
     persist.atomic_write(run.folder / persist.CALIBRATION_FILE, text)
+    main, copy = persist.write_calibration(run.base, text, run.stamp)
     run.result['files'].update(calibration_yaml=str(main), history_copy=str(copy))
 
 
@@ -429,10 +460,33 @@ def persist_outputs(run: Run, values: Mapping[str, list[float]], sweep, rep,
     return plots
 
 
+REPORT_FILES = {'report_md': persist.REPORT_MD, 'report_json': persist.REPORT_JSON}
+
+
+def list_reports(run: Run) -> None:
+    """report.md and report.json in the run's ``files`` (they list themselves: written from
+    the result that lists them)."""
+    run.result.setdefault('files', {}).update(
+        {key: str(run.folder / name) for key, name in REPORT_FILES.items()})
+
+
+def unlist_reports(run: Run) -> None:
+    """report.md and report.json out of the run's ``files``: they could not be written."""
+    for key in REPORT_FILES:
+        run.result.get('files', {}).pop(key, None)
+
+
 def write_reports(run: Run, result: Mapping[str, Any], plots: Mapping[str, str]) -> None:
-    """report.md and report.json in the run's folder (OSError when they cannot be)."""
-    persist.atomic_write(run.folder / persist.REPORT_MD, report_mod.markdown(result, plots))
-    persist.write_json(run.folder / persist.REPORT_JSON, result)
+    """report.md and report.json in the run's folder; OSError when they cannot be, and then
+    neither is left behind (one written before the error, or by an earlier attempt of the same
+    run, would list the other or tell an outcome the run did not have)."""
+    try:
+        persist.atomic_write(run.folder / persist.REPORT_MD, report_mod.markdown(result, plots))
+        persist.write_json(run.folder / persist.REPORT_JSON, result)
+    except OSError:
+        for name in REPORT_FILES.values():
+            (run.folder / name).unlink(missing_ok=True)
+        raise
     # a run leaves reference cycles behind (matplotlib figures above all, closed but not
     # freed): collect them now, so that back-to-back runs hold steady memory
     # (bench/bench_soak.py: +17 % over 20 runs without this)
