@@ -36,9 +36,14 @@ class Feed:
     def __init__(self, parent: Node, lock: threading.RLock | None = None,
                  suffix: str = 'feed') -> None:
         self._lock = lock
-        self.node = rclpy.create_node(f'{parent.get_name()}_{suffix}',
-                                      namespace=parent.get_namespace(), context=parent.context,
-                                      start_parameter_services=False)
+        name = f'{parent.get_name()}_{suffix}'
+        # a node-name remap given to the process (``-r __node:=cal_b``, as ros2 launch's
+        # ``name=`` passes it) applies to every node of the context: the feed would take the
+        # parent's name, and rcl warns of two rosout publishers for it. A rule of the node's
+        # own comes before the global ones; the other global remaps still apply.
+        self.node = rclpy.create_node(name, namespace=parent.get_namespace(),
+                                      context=parent.context, start_parameter_services=False,
+                                      cli_args=['--ros-args', '-r', f'__node:={name}'])
         self._executor = EventsExecutor(context=parent.context)
         self._executor.add_node(self.node)
         self._stop = threading.Event()
