@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Sequence
 
 
@@ -13,6 +14,30 @@ def split_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
         i = argv.index('--ros-args')
         return argv[:i], argv[i:]
     return argv, []
+
+
+def int_at_least(low: int):
+    """An argparse ``type``: an integer of at least ``low`` (0 is no "use the default")."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not an integer') from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f'must be an integer of at least {low}, got {text}')
+        return value
+    return parse
+
+
+def seconds(text: str) -> float:
+    """An argparse ``type``: a duration in s, 0 or more (``inf`` allowed: no limit)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
+    if math.isnan(value) or value < 0.0:
+        raise argparse.ArgumentTypeError(f'must be 0 or more seconds, got {text}')
+    return value
 
 
 def calibrate_parser() -> argparse.ArgumentParser:
@@ -34,11 +59,11 @@ def calibrate_parser() -> argparse.ArgumentParser:
     p.add_argument('--node', default=None,
                    help='--client: the calibration node (default fivebar_calibration, '
                         'relative to this namespace)')
-    p.add_argument('--wait', type=float, default=30.0, metavar='S',
+    p.add_argument('--wait', type=seconds, default=30.0, metavar='S',
                    help='seconds to wait for the rig (or the node) to appear (default 30)')
-    p.add_argument('--timeout', type=float, default=0.0, metavar='S',
+    p.add_argument('--timeout', type=seconds, default=0.0, metavar='S',
                    help='give up (cancelling the run) after S seconds; 0 = no limit (default)')
-    p.add_argument('--corrected-pose', type=int, default=0, metavar='N',
+    p.add_argument('--corrected-pose', type=int_at_least(0), default=0, metavar='N',
                    help='after success, print N corrected_pose messages of the driver')
     p.add_argument('--json', action='store_true', help='print the result as JSON instead')
     p.add_argument('--quiet', action='store_true', help='no progress bar')

@@ -50,7 +50,7 @@ from fivebar_interfaces_py import measurement as meas_eq
 from fivebar_interfaces_py import names
 
 from . import bag_read, exports, persist, run_record
-from .cli_args import split_args
+from .cli_args import int_at_least, split_args
 from .identification import facade, methods, param_sets, validation
 from .sweep_csv import Sweep, SweepFileError, read_sweep
 
@@ -105,7 +105,7 @@ def _parser() -> argparse.ArgumentParser:
                         '(0x607C) or a kinematics parameters YAML')
     p.add_argument('--output', '-o', metavar='PATH',
                    help='file for --export (default: stdout, instead of the report)')
-    p.add_argument('--counts-per-revolution', type=int, metavar='N',
+    p.add_argument('--counts-per-revolution', type=int_at_least(1), metavar='N',
                    help="encoder counts per revolution for --export cia402 (default: the "
                         "sweep's)")
     return p
@@ -345,7 +345,8 @@ def _export(args, rep: facade.IdentificationReport, sweep: Sweep,
     rig = str(meta.get('rig', '')).split()
     robot = rig[0] if rig and rig[0].startswith('/') else '/' + names.DRIVER_NODE
     sensor = rig[1] if len(rig) > 1 and rig[1].startswith('/') else 'sensor unknown'
-    cpr = args.counts_per_revolution or meta.get('counts_per_revolution')
+    cpr = args.counts_per_revolution if args.counts_per_revolution is not None else \
+        meta.get('counts_per_revolution')
     cal = exports.Calibration.of(rep.driver_parameters(), nominal, robot,
                                  f'{sensor} ({mode} mode)', str(meta.get('created', '')),
                                  int(cpr) if cpr else None, args.method, rep.param_set,
