@@ -16,7 +16,7 @@ from fivebar_driver import params
 EXECUTABLES = {
     'fivebar_interfaces_py': (),
     'fivebar_driver': ('driver', 'interferometer'),
-    'fivebar_calibration': ('calibrate', 'identify', 'study'),
+    'fivebar_calibration': ('calibrate', 'identify', 'study', 'fivebarctl'),
 }
 SPECS = {'driver': params.DRIVER_PARAMS, 'interferometer': params.INTERFEROMETER_PARAMS}
 NODE_OPTIONS = {'driver': ('-p', 'sim_profile:=nominal'), 'interferometer': ()}

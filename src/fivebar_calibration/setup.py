@@ -25,6 +25,7 @@ setup(
             'calibrate = fivebar_calibration.calibrate_cli:main',
             'identify = fivebar_calibration.identify_cli:main',
             'study = fivebar_calibration.study_cli:main',
+            'fivebarctl = fivebar_calibration.ctl_cli:main',
         ],
     },
 )
