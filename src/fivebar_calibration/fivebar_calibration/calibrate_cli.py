@@ -7,8 +7,10 @@
 * ``calibrate --client``: the same against a calibration node already running (``--node``,
   resolved in this process's namespace, ``--ros-args -r __ns:=/robot1``): call its ``~/start``,
   follow ``~/progress``, print ``~/result``; ``--corrected-pose N`` then prints N messages of the
-  driver's ``corrected_pose``. A node that goes silent during the run (killed: no ``~/progress``
-  for ``NODE_SILENT`` s) ends the client with exit 1 and the reason (``calibrate_client.py``).
+  driver's ``corrected_pose``. ``--attach``: follow the run already in progress instead
+  (started by ``~/start`` or another client; Ctrl-C cancels it all the same). A node that goes
+  silent during the run (killed: no ``~/progress`` for ``NODE_SILENT`` s) ends the client with
+  exit 1 and the reason (``calibrate_client.py``).
 
 Exit codes: 0 calibrated; 1 refused or failed (the reason is printed); 2 bad arguments or a bad
 start value (``-p grid_size:=4.0``: one line naming the parameter, no traceback); 3 the
@@ -116,6 +118,8 @@ def _print_result(result: dict, as_json: bool) -> None:
     from fivebar_calibration import report
     if as_json:
         print(json.dumps(result, indent=2))
+    elif result.get('kind') == 'repeatability':   # an attached client may follow one
+        print(result.get('message', ''))
     else:
         print(report.table_text(result), end='')
 
@@ -374,10 +378,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = p.parse_args(own)
         except SystemExit as exc:  # -h (0) or a bad argument (2), as argparse decided
             return int(exc.code or 0)
-        if args.node and not args.client:
-            p.print_usage(sys.stderr)
-            _fail_line('--node needs --client')
-            return EXIT_USAGE
+        for flag, given in (('--node', args.node), ('--attach', args.attach)):
+            if given and not args.client:
+                p.print_usage(sys.stderr)
+                _fail_line(f'{flag} needs --client')
+                return EXIT_USAGE
         if args.once:
             return OnceRun(args).main(ros_args)
         if args.client:

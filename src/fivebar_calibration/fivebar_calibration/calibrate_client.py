@@ -1,6 +1,7 @@
 """``calibrate --client``: start a calibration on a running node, follow it, tell its outcome.
 
-Calls the node's ``~/start``, follows ``~/progress`` (a progress bar on stderr), prints the run's
+Calls the node's ``~/start`` (``--attach``: takes the run in progress from the latched
+``~/progress`` instead), follows ``~/progress`` (a progress bar on stderr), prints the run's
 ``~/result``. A node that goes silent during the run (no ``~/progress`` for ``NODE_SILENT`` s:
 killed or hung) ends the client with exit 1 and the reason. On Ctrl-C or SIGTERM (or
 ``--timeout``) it calls ``~/cancel``, then waits for the node's final record of the run (at
@@ -65,6 +66,7 @@ class ClientSession:
         self.params_client = node.create_client(GetParameters, f'{self.cal}/get_parameters')
         self.bar = ProgressBar(not args.quiet)
         self.start_future = None
+        self.attached = False   # following a run started by someone else (--attach)
         self.run_id: str | None = None
         self.run_dir: str | None = None
         self.bound = co.settle_timeout(5.0, 30.0)
@@ -127,7 +129,7 @@ class ClientSession:
     # -- the run ----------------------------------------------------------------------------------
     def main(self) -> int:
         try:
-            outcome = self._start()
+            outcome = self._attach() if self.args.attach else self._start()
             if outcome is not None:
                 return emit(outcome, self.args.json)
             result = self._follow()
@@ -139,21 +141,60 @@ class ClientSession:
         except Interrupted:
             return emit(self._settle('interrupted', co.EXIT_INTERRUPTED), self.args.json)
 
-    def _start(self) -> co.Outcome | None:
-        """Call ``~/start``; an Outcome when the run was not started, else None."""
-        deadline = time.monotonic() + self.args.wait
+    def _find(self, deadline: float) -> co.Outcome | None:
+        """Wait for the node's ``~/start``; an Outcome when it was not found in time."""
         while not self.start_client.wait_for_service(timeout_sec=0.1):
             INTERRUPTS.check()
             if time.monotonic() >= deadline:
                 return co.Outcome(co.EXIT_NOT_FOUND, f'calibration node {self.cal} not found '
                                                      f'within {self.args.wait:g} s')
+        return None
+
+    def _attach(self) -> co.Outcome | None:
+        """Take the run in progress (id and folder from the latched ``~/progress``); an
+        Outcome when there is none to follow, else None."""
+        from fivebar_interfaces_py import names
+        deadline = time.monotonic() + self.args.wait
+        missing = self._find(deadline)
+        if missing is not None:
+            return missing
+        while True:   # latched: it comes once the subscription has matched the node's
+            with self.cond:
+                p = self.progress
+                if p is None:
+                    self.cond.wait(0.1)
+            if p is not None:
+                break
+            INTERRUPTS.check()
+            if time.monotonic() >= deadline:
+                return co.Outcome(co.EXIT_NOT_FOUND, f'no progress from {self.cal} within '
+                                                     f'{self.args.wait:g} s')
+        state = p.get(names.CAL_KEY_STATE, '?')
+        if p.get(names.CAL_KEY_RUNNING) != names.FLAG_TRUE or not p.get('run'):
+            return co.Outcome(co.EXIT_FAILED, f'no run in progress on {self.cal} to attach to '
+                                              f'(it is {state}); calibrate --client starts one')
+        self.run_id, self.run_dir = p['run'], p.get('output') or None
+        self.attached = True
+        if not self.args.quiet:
+            print(f'calibrate: attached to run {self.run_id} ({self._where()}) on {self.cal};'
+                  ' Ctrl-C cancels it', file=sys.stderr)
+        self._learn_timeouts()
+        return None
+
+    def _start(self) -> co.Outcome | None:
+        """Call ``~/start``; an Outcome when the run was not started, else None."""
+        missing = self._find(time.monotonic() + self.args.wait)
+        if missing is not None:
+            return missing
         from std_srvs.srv import Trigger
         self.start_future = self.start_client.call_async(Trigger.Request())
         answer = self._wait_future(self.start_future, START_TIMEOUT, interruptible=True)
         if answer is None:
             return co.Outcome(co.EXIT_FAILED, f'no answer from {self.cal}/start')
         if not answer.success:
-            return co.Outcome(co.EXIT_FAILED, answer.message)
+            hint = ' (calibrate --client --attach follows it)' if \
+                answer.message.startswith('already running') else ''
+            return co.Outcome(co.EXIT_FAILED, answer.message + hint)
         self._take_answer(answer.message)
         if not self.args.quiet:
             print(f'calibrate: {answer.message}', file=sys.stderr)
@@ -233,9 +274,9 @@ class ClientSession:
         INTERRUPTS.quiet()
         self.bar.close()
         future = self.start_future
-        if future is None:
+        if future is None and not self.attached:
             return co.interrupted(None, started=False, why=why, cancelled_code=cancelled_code)
-        if self.run_id is None and future.done():
+        if self.run_id is None and future is not None and future.done():
             answer = future.result()
             if answer is None or not answer.success:
                 return co.interrupted(None, started=False, why=why, cancelled_code=cancelled_code)
@@ -243,7 +284,7 @@ class ClientSession:
         _fail_line(f'{why}: cancelling the calibration (the robot stops)')
         answer = self.call(self.cancel_client, CALL_TIMEOUT)
         found = co.state_from_answer(answer.message if answer else None) or self._seen_state()
-        if self.run_id is None:   # the ~/start answer is on its way: the run it started
+        if self.run_id is None and future is not None:   # the ~/start answer is on its way
             start = self._wait_future(future, self.bound)
             if start is None or not start.success:
                 reason = start.message if start is not None else 'no answer to ~/start'

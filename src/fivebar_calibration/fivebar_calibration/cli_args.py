@@ -56,6 +56,9 @@ def calibrate_parser() -> argparse.ArgumentParser:
                       help='run the node here, calibrate once, print the report and exit')
     mode.add_argument('--client', action='store_true',
                       help='start a calibration on a running node and follow it')
+    p.add_argument('--attach', action='store_true',
+                   help='--client: follow the run already in progress on the node instead of '
+                        'starting one (Ctrl-C cancels it, as a run this client started)')
     p.add_argument('--node', default=None,
                    help='--client: the calibration node (default fivebar_calibration, '
                         'relative to this namespace)')
