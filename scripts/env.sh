@@ -1,7 +1,8 @@
 # Source me: the fivebar environment (venv, workspace overlay, localhost-only DDS).
 # Respects ROS_AUTOMATIC_DISCOVERY_RANGE when the user set it. Puts the installed executables
-# (install/<pkg>/lib/<pkg>: calibrate, identify, study, driver, interferometer: the files
-# `ros2 run` starts) on PATH, so the README's bare `identify ...` works here too.
+# (install/<pkg>/lib/<pkg>: calibrate, identify, study, fivebarctl, driver, interferometer: the
+# files `ros2 run` starts) on PATH, so the README's bare `identify ...` works here too, and
+# `fivebarctl` stands in for the `ros2` service, parameter and topic commands.
 _fivebar_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 _fivebar_path() { # prepend a folder to PATH once (sourcing twice adds nothing)
   case ":$PATH:" in *":$1:"*) ;; *) PATH="$1:$PATH" ;; esac
