@@ -25,6 +25,7 @@ setup(
             'calibrate = fivebar_calibration.cli.calibrate:main',
             'identify = fivebar_calibration.cli.identify:main',
             'study = fivebar_calibration.cli.study:main',
+            'fivebarctl = fivebar_calibration.cli.ctl:main',
         ],
     },
 )
