@@ -395,7 +395,8 @@ def write_map(path: str, sim: Simulator, targets: np.ndarray, rng: np.random.Gen
     sweep = sim.sweep(targets, rng)
     rep = identify(sweep, method=method, param_set=param_set)
     lower, upper = default_joint_limits()
-    amap = pr.from_report(rep, sweep.targets, sweep.zero_dq, lower=lower, upper=upper)
+    amap = pr.from_report(rep, pr.swept_points(rep.params, sweep.dq), sweep.zero_dq,
+                          lower=lower, upper=upper)
     if amap is None:
         print(f'map: no covariance ({rep.message})')
         return

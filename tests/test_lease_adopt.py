@@ -39,7 +39,8 @@ def test_adoption_writes_the_record_with_the_geometry_and_confirms_after_verifyi
     assert r[names.P_CALIBRATION_DATE] == result['started']
     assert r[names.P_CALIBRATION_ROBOT_ID] == rig.robot_id
     assert r[names.P_CALIBRATION_SWITCH_TO_INDEX] == pytest.approx(rig.switch_history[0])
-    pts = run.plan.points
+    # the swept points where the adopted model puts them (tests/test_calibrated_region.py)
+    pts = run_record.calibrated_points(run, rig.geometry)
     assert r[names.P_CALIBRATED_REGION] == pytest.approx(
         [pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max()])
     # the automatic lease (the default): twice the verification's need, at least 60 s

@@ -140,7 +140,8 @@ def _fitted_map():
     sweep = simulate_sweep(P, paper_grid(7), mode='displacement', noise=1e-5,
                            rng=np.random.default_rng(3), n_samples=50)
     rep = identify(sweep)
-    return rep, pr.from_report(rep, sweep.targets, sweep.zero_dq, step=0.004)
+    return rep, pr.from_report(rep, pr.swept_points(rep.params, sweep.dq), sweep.zero_dq,
+                               step=0.004)
 
 
 def test_map_figures_are_finite_in_metres_and_grow_away_from_the_region(tmp_path):

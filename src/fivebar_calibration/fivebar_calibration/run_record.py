@@ -193,7 +193,8 @@ def predict_accuracy(run: Run, rep, sweep, log: Log) -> None:
     rig = run.described
     try:
         from fivebar_calibration.identification import prediction
-        amap = prediction.from_report(rep, np.asarray(sweep.targets, dtype=float),
+        # the region the robot swept, where corrected_pose puts it: not the nominal targets
+        amap = prediction.from_report(rep, prediction.swept_points(rep.params, sweep.dq),
                                       sweep.zero_dq, margin=rig.margin, lower=rig.lower,
                                       upper=rig.upper)
     except Exception as exc:  # the prediction is a bonus of a calibration
@@ -347,15 +348,27 @@ def calibration_of(run: Run, values: Mapping[str, list[float]]) -> exports.Calib
                                   rig.robot_id)
 
 
+def calibrated_points(run: Run, values: Mapping[str, list[float]]) -> np.ndarray:
+    """(N, 2) m: the sweep's points where the calibration ``values`` puts them, i.e. where the
+    driver's ``corrected_pose`` will say the robot was: the plan's joint increments through
+    the calibrated model. The plan's targets are the nominal model's, which the robot never
+    reached (millimetres off: the error the calibration removes)."""
+    model = FiveBarParams.from_parameters(
+        values[names.P_HOME_POSITION], values[names.P_LINK_LENGTHS],
+        values.get(names.P_LINK_LENGTHS_EXTENDED) or ())
+    return kinematics.forward(model.home + run.planned.dq, model, classify=False).values
+
+
 def calibration_record(run: Run, values: Mapping[str, list[float]],
                        lease: float = 0.0) -> dict[str, Any]:
     """The calibration's record (the driver's parameters of docs/CONTRACT.md): its id, date,
-    robot, the switch-to-index of its homing and the region its sweep covered; ``lease`` s
+    robot, the switch-to-index of its homing and the region its sweep covered
+    (``calibrated_points``, in the frame of ``corrected_pose``); ``lease`` s
     asked with it (0 in a file: a file is permanent). Kept in the result as well."""
     cal = calibration_of(run, values)
     d0 = np.asarray(run.result.get('switch_to_index') or [math.nan, math.nan], dtype=float)
     record = rules.calibration_record(cal.id, run.started, run.described.robot_id, d0,
-                                      rules.bounding_box(run.planned.points), lease)
+                                      rules.bounding_box(calibrated_points(run, values)), lease)
     run.result['calibration_id'] = cal.id
     run.result['calibration_record'] = {k: v for k, v in record.items()
                                         if k != names.P_CALIBRATION_LEASE}

@@ -24,8 +24,9 @@ the model (backlash, thermal drift) are not in the covariance, except that an in
 inflates s^2 (bench/bench_prediction_coverage.py measures how optimistic that leaves it).
 
 ``accuracy_map`` evaluates the radius over a lattice of reachable, not near-singular poses of
-the whole workspace and summarises it inside the calibrated region (the sweep points' convex
-hull) and over the workspace. Everything is in SI (m); reports convert to µm.
+the whole workspace and summarises it inside the calibrated region (the convex hull of the
+swept points, ``swept_points``: the sweep in the calibrated model's frame) and over the
+workspace. Everything is in SI (m); reports convert to µm.
 """
 
 from __future__ import annotations
@@ -155,6 +156,15 @@ def workspace(params: kin.FiveBarParams, step: float = DEFAULT_STEP,
     return Workspace(xs, ys, ok.reshape(xx.shape), pts[ok], res.values[ok])
 
 
+def swept_points(params: kin.FiveBarParams, dq: np.ndarray) -> np.ndarray:
+    """(N, 2) m: where ``params`` (the calibrated model) puts the end point at the sweep's joint
+    increments ``dq`` (N, 2) rad from the home index: the points the robot swept, in the frame
+    of the ``corrected_pose`` it reports once calibrated. The sweep's targets are the nominal
+    model's points, which the robot never reached (millimetres off before calibration)."""
+    dq = np.atleast_2d(np.asarray(dq, dtype=float))
+    return kin.forward(params.home + dq, params, classify=False).values
+
+
 def inside_hull(points: np.ndarray, region: np.ndarray) -> np.ndarray:
     """(K,) True for points inside the convex hull of ``region`` (M, 2); none if degenerate."""
     region = np.atleast_2d(np.asarray(region, dtype=float))
@@ -219,7 +229,8 @@ class AccuracyMap:
                         f'95 % ellipse x sqrt({self.quantile_text()}) = '
                         f'{np.sqrt(quantile95(self.dof)):.4f} sigma)',
             'frame': 'fivebar_base (absolute: the error of corrected_pose)', 'units': 'm',
-            'free_parameters': list(self.names), 'region': 'convex hull of the sweep points',
+            'free_parameters': list(self.names),
+            'region': 'convex hull of the swept points (calibrated model)',
             'lattice_step': float(self.space.xs[1] - self.space.xs[0])
             if self.space.xs.size > 1 else None,
             'singularity_margin': self.margin, 'workspace_nodes': int(self.space.mask.sum()),
@@ -237,10 +248,10 @@ def accuracy_map(params: kin.FiveBarParams, cov: np.ndarray, names: Sequence[str
                  margin: float = kin.DEFAULT_SINGULARITY_MARGIN,
                  lower: Sequence[float] | None = None, upper: Sequence[float] | None = None,
                  zero_q: np.ndarray | None = None, dof: int | None = None) -> AccuracyMap:
-    """The predicted 95 % radius over the workspace of ``params``; ``region`` (M, 2) the sweep
-    points (m) whose hull is the calibrated region; ``zero_q`` (2,) rad adds the figures
-    relative to the end point there (displacement mode); ``dof`` the fit's residual degrees
-    of freedom (``quantile95``)."""
+    """The predicted 95 % radius over the workspace of ``params``; ``region`` (M, 2) the swept
+    points (m, in the frame of ``params``: ``swept_points``) whose hull is the calibrated
+    region; ``zero_q`` (2,) rad adds the figures relative to the end point there
+    (displacement mode); ``dof`` the fit's residual degrees of freedom (``quantile95``)."""
     names = tuple(names)
     region = np.atleast_2d(np.asarray(region, dtype=float))
     space = workspace(params, step, margin, lower, upper)
@@ -264,7 +275,8 @@ def accuracy_map(params: kin.FiveBarParams, cov: np.ndarray, names: Sequence[str
 def from_report(report, region: np.ndarray, zero_dq: Sequence[float] = (0.0, 0.0),
                 **kwargs) -> AccuracyMap | None:
     """The map of an IdentificationReport's adopted method (relative figures too in
-    displacement mode, zeroed at home + zero_dq); None when it has no covariance."""
+    displacement mode, zeroed at home + zero_dq); None when it has no covariance. ``region``:
+    the swept points in the identified model's frame (``swept_points(report.params, dq)``)."""
     best = report.methods.get(report.preferred or '')
     if not report.success or best is None or best.covariance is None:
         return None
