@@ -5,7 +5,10 @@ robot, switch-to-index d0, calibrated region) and, to adopt on trial, ``calibrat
 one atomic set. A person's geometry write carries none of it: ``manual_additions`` adds what
 makes it honest (``calibration_id`` 'manual', the records that no longer describe the geometry
 cleared), in the same set, so the parameter services show what the driver runs on.
-``lease_duration`` says whether a set starts a lease (``lease.CalibrationLease``);
+A record written alone while a homing's index slip stands (``index_slip.record_write``) may
+not make the driver forget that slip: cleared, the calibration is dropped (``dropped``: the
+nominal geometry, no record, in the same set). ``lease_duration`` says whether a set starts a
+lease (``lease.CalibrationLease``);
 ``status_values`` gives the ``~/status`` keys of all this.
 """
 
@@ -42,6 +45,17 @@ def manual_additions(changes: Mapping[str, Any]) -> dict[str, Any]:
     if not changes_geometry(changes) or names.P_CALIBRATION_ID in changes:
         return {}
     return {k: v for k, v in MANUAL.items() if k not in changes}
+
+
+def record_only(changes: Mapping[str, Any]) -> bool:
+    """A set that writes ``calibration_switch_to_index`` without the geometry it describes."""
+    return names.P_CALIBRATION_SWITCH_TO_INDEX in changes and not changes_geometry(changes)
+
+
+def dropped(changes: Mapping[str, Any], nominal: Mapping[str, Any]) -> dict[str, Any]:
+    """Values to add to a set that drops the calibration (``index_slip.record_write`` DROP):
+    the ``nominal`` geometry and no record (calibration_id ''); keys the set gives are kept."""
+    return {k: v for k, v in {**nominal, **NO_RECORD}.items() if k not in changes}
 
 
 def lease_duration(changes: Mapping[str, Any]) -> float:

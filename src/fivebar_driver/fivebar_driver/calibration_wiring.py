@@ -6,6 +6,10 @@ state machine in ``lease.CalibrationLease``, the slip in ``controller`` / ``inde
 * the pre-set callback: a geometry write without ``calibration_id`` also sets 'manual' and
   clears the record, in the same atomic set (so ``ros2 param get`` shows it too); it notes the
   leased parameters' values before the set;
+* a record written alone while the present homing's index slip stands
+  (``index_slip.record_write``): cleared, the calibration is dropped (the nominal geometry and
+  no record added to the same set, ``dropped`` saying why until the next geometry write);
+  one that contradicts the slip is refused (``check``, from the node's on-set callback);
 * after a set: the record and the slip policy to the controller, a lease started or superseded;
 * ``~/confirm_calibration`` and the lease timer: on expiry every leased parameter is put back
   through the node's own ``set_parameters_atomically`` (checked and applied like any write, the
@@ -22,9 +26,10 @@ from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
-from fivebar_driver import calibration_record, params
+from fivebar_driver import calibration_record, index_slip, params
 from fivebar_driver.lease import CalibrationLease
 from fivebar_interfaces_py import names
+from fivebar_interfaces_py.names import JOINT_NAMES
 
 if TYPE_CHECKING:
     from fivebar_driver.driver_node import DriverNode
@@ -59,6 +64,10 @@ class CalibrationWiring:
         self._before: dict[str, Any] = {}
         self._duration = 0.0
         self._revert_blocked = ''
+        #: why the calibration was dropped (an index slip, its record cleared); '' = it was not
+        #: or a geometry write came since. ``_dropping``: the set in progress drops it.
+        self.dropped = ''
+        self._dropping = ''
         c = node.controller
         c.slip_policy = node.value(names.P_INDEX_SLIP_POLICY)
         c.set_switch_record(calibration_record.record_of(
@@ -68,11 +77,38 @@ class CalibrationWiring:
 
     # -- parameter sets --------------------------------------------------------------------
     def _pre_set(self, parameter_list: list[Parameter]) -> list[Parameter]:
+        self._dropping = ''
         if self.reverting:
             return parameter_list
         self._before = {n: self.node.value(n) for n in params.LEASED}
-        extra = calibration_record.manual_additions({p.name: p.value for p in parameter_list})
+        changes = {p.name: p.value for p in parameter_list}
+        extra: dict[str, Any] = {}
+        action, why = self.record_verdict(changes)
+        if action == index_slip.DROP:
+            # the calibration no longer describes the robot: nominal values, in the same set
+            b = self.node.bounds
+            extra = calibration_record.dropped(changes, {
+                names.P_HOME_POSITION: list(b.nominal_home),
+                names.P_LINK_LENGTHS: list(b.nominal_lengths), names.P_LINK_LENGTHS_EXTENDED: []})
+            self._dropping = why
+        extra.update(calibration_record.manual_additions({**changes, **extra}))
         return [*parameter_list, *parameters(extra)]
+
+    def record_verdict(self, changes: dict[str, Any]) -> tuple[str, str]:
+        """``index_slip.record_write`` of a set (KEEP for any set but a record written alone)."""
+        if not calibration_record.record_only(changes):
+            return index_slip.KEEP, ''
+        c = self.node.controller
+        return index_slip.record_write(
+            c.standing_slip, calibration_record.record_of(
+                changes[names.P_CALIBRATION_SWITCH_TO_INDEX]),
+            c.switch_to_index, c.index_spacing, JOINT_NAMES)
+
+    def check(self, changes: dict[str, Any]) -> str | None:
+        """On-set: why a set is refused for what it would make the driver forget, or None."""
+        action, why = self.record_verdict(changes)
+        return f'{names.P_CALIBRATION_SWITCH_TO_INDEX}: {why}' \
+            if action == index_slip.REFUSE else None
 
     def after_set(self, parameter_list: Sequence[Parameter]) -> None:
         """Post-set: the record and policy to the controller; a lease started or ended."""
@@ -83,8 +119,12 @@ class CalibrationWiring:
         if names.P_CALIBRATION_SWITCH_TO_INDEX in changes:
             note = c.set_switch_record(calibration_record.record_of(
                 changes[names.P_CALIBRATION_SWITCH_TO_INDEX]))
-            if note:
+            if self._dropping:
+                log.warning(self._dropping)
+            elif note:
                 log.warning(f'calibration_switch_to_index changed: {note}')
+        if calibration_record.changes_geometry(changes):
+            self.dropped, self._dropping = self._dropping, ''
         if self.reverting or not calibration_record.changes_geometry(changes):
             return
         duration = calibration_record.lease_duration(changes)

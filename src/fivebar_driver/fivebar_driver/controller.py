@@ -361,6 +361,14 @@ class Controller:
                 f'{index_slip.describe(self.slip, JOINT_NAMES, self.index_spacing)}, believed '
                 f'home shifted by {shift} (switch drift {drift})')
 
+    @property
+    def standing_slip(self) -> index_slip.Slip | None:
+        """The present homing's slip against the record in force (corrected or refused), None
+        without a present homing checked against one: what a record written alone may not
+        make the driver forget (``index_slip.record_write``)."""
+        homed = self.state in (IDLE, MOVING) or (self.slip_refused and self.reading.homed)
+        return self.slip if homed and self.switch_record is not None else None
+
     def set_switch_record(self, d0: np.ndarray | None) -> str | None:
         """A new calibration record (or none): compare the present homing with it again.
 

@@ -253,7 +253,8 @@ class DriverNode(Node):
         c = self.controller
         reason = params.check_driver_write(changes, current, self.bounds, busy,
                                            c.reading.counts * c.step + c.home_shift,
-                                           self.value(names.P_ROBOT_ID), self.index_period)
+                                           self.value(names.P_ROBOT_ID), self.index_period) \
+            or self.calibration.check(changes)
         adopt = self.hardware.adopt_home
         if reason is None and names.P_HOME_POSITION in changes and adopt is not None:
             # the one side effect, last: the drives' home offset (write_home_offset); a drive
@@ -474,6 +475,9 @@ class DriverNode(Node):
         if c.slip.any:
             level, message = DiagnosticStatus.WARN, f'{c.state}; index slip ' + (
                 'refused' if c.slip_refused else 'corrected')
+        if self.calibration.dropped:
+            level, message = DiagnosticStatus.WARN, (f'{message}; uncalibrated: calibration '
+                                                     'dropped after an index slip')
         if self.calibration_status.startswith('error'):
             level, message = DiagnosticStatus.ERROR, f'{message}; calibration file not adopted'
         if c.reading.fault:

@@ -27,6 +27,11 @@ Where the rule cannot see: a drift larger than P/2 is taken for a smaller one th
 can be (it needs a drift over P/2 to slip at all) but if it does drift that far no rule can tell
 the slip from a smaller drift the other way; d0 near 0 or P slips after the smallest drift, and
 then is told right whenever the drift is below P/2.
+
+A slip, once measured, is a fact about the geometry (the robot is zeroed n P from the index
+``home_position`` refers to), not about the record: ``record_write`` says what a record written
+alone may do while it stands, so that a recovery ends corrected or uncalibrated, never
+calibrated and n P off.
 """
 
 from __future__ import annotations
@@ -90,3 +95,43 @@ def describe(slip: Slip, joint_names: tuple[str, ...], period: float) -> str:
             parts.append(f'{name} homed {abs(n)} index {where} '
                          f'({np.degrees(n * period):+.3f} deg) than on the calibration day')
     return ', '.join(parts)
+
+
+# -- a record written alone while a homing's slip stands ------------------------------------
+#: What a write of ``calibration_switch_to_index`` without the geometry does (``record_write``).
+KEEP, DROP, REFUSE = 'keep', 'drop', 'refuse'
+
+
+def record_write(standing: Slip | None, d0: npt.ArrayLike | None, d1: npt.ArrayLike,
+                 period: float, joint_names: tuple[str, ...]) -> tuple[str, str]:
+    """(KEEP | DROP | REFUSE, one line) for a new record ``d0`` written without geometry.
+
+    ``standing``: the present homing's slip against the record in force (None: no homing
+    checked against one). A slip is evidence about the geometry, not about the record: the
+    robot is zeroed n index periods away from the index ``home_position`` refers to, whatever
+    the record says afterwards. So a record written alone may not make it forget that:
+
+    * no slip stands: KEEP (the record is written as given);
+    * the new record gives the present homing the same slip (a re-recorded d0, e.g. the
+      status's ``switch_to_home_index``): KEEP, the correction or refusal goes on as before;
+    * the record cleared ([]): DROP. Nothing would tie the calibration to an index any more,
+      and the present zero is known to be off its index: the calibration no longer describes
+      the robot, which runs uncalibrated on the nominal values (the driver writes them in the
+      same set). Never calibrated and wrong (kept geometry, no shift: corrected_pose n P off);
+    * a record that gives the present homing another slip: REFUSE. It contradicts what the
+      drives measured against the record the geometry came with; a record for another index
+      comes with the geometry measured on it (a calibration's atomic set).
+    """
+    if standing is None or not standing.any:
+        return KEEP, ''
+    what = describe(standing, joint_names, period)
+    if d0 is None or np.size(d0) == 0:
+        return DROP, (f'index slip: {what}; with the calibration record cleared nothing ties '
+                      'the calibration to the index the robot homed on: calibration dropped, '
+                      'running uncalibrated on the nominal geometry (recalibrate)')
+    new = index_slip(d0, d1, period)
+    if np.array_equal(new.periods, standing.periods):
+        return KEEP, ''
+    return REFUSE, (f'{what} against the record the geometry came with; a record for another '
+                    'index comes with the geometry calibrated on it (a calibration), or clear '
+                    'it ([]) to run uncalibrated on the nominal geometry, or home again')
