@@ -25,10 +25,11 @@ from fivebar_interfaces_py import kinematics, names
 if TYPE_CHECKING:
     from fivebar_driver.controller import Controller
 
-#: What a geometry write without ``calibration_id`` also sets.
+#: What a geometry write without ``calibration_id`` also sets (no lease unless it asks for
+#: one: the parameter must not go on showing the last adoption's).
 MANUAL = {names.P_CALIBRATION_ID: names.CALIBRATION_MANUAL, names.P_CALIBRATION_DATE: '',
           names.P_CALIBRATION_ROBOT_ID: '', names.P_CALIBRATION_SWITCH_TO_INDEX: [],
-          names.P_CALIBRATED_REGION: []}
+          names.P_CALIBRATED_REGION: [], names.P_CALIBRATION_LEASE: 0.0}
 #: The record of nominal values (no calibration file, or one refused): none.
 NO_RECORD = {**MANUAL, names.P_CALIBRATION_ID: ''}
 

@@ -181,6 +181,12 @@ class CalibrationWiring:
         response.success, response.message = self.lease.confirm(self.clock())
         if response.success:
             self._stop_timer()
+            # permanent now: the parameter says so (0 = permanent), as after any unleased write
+            self.reverting = True
+            try:
+                self.node.set_parameters([parameter(names.P_CALIBRATION_LEASE, 0.0)])
+            finally:
+                self.reverting = False
             self.node.get_logger().info(response.message)
         self.node.record_command('confirm_calibration',
                                  None if response.success else response.message)

@@ -71,10 +71,12 @@ class CalibrationLease:
         self.state, self.previous, self.deadline = EXPIRED, {}, math.nan
 
     def supersede(self) -> bool:
-        """A geometry write without a lease: permanent; True if it ended a pending lease."""
+        """A geometry write without a lease: permanent; True if it ended a pending lease.
+
+        From any state: a confirmed or expired lease no longer describes the values the driver
+        runs on either (they are this write's, on no lease)."""
         was = self.state == PENDING
-        if was:
-            self.state, self.previous, self.deadline = NONE, {}, math.nan
+        self.state, self.previous, self.deadline = NONE, {}, math.nan
         return was
 
     def text(self, now: float) -> str:
