@@ -413,7 +413,10 @@ class DriverNode(Node):
         response.message = self.controller.stop()
         response.success = True
         if was_homing:
-            self._finish_home(HomingResult(False, 'homing aborted by ~/stop: not homed'))
+            # asked for (a cancel, a person): no error; the homing's caller gets the failure
+            result = HomingResult(False, 'homing aborted by ~/stop: not homed')
+            self.get_logger().info(result.message)
+            self._finish_home(result, log=False)
         self.accepted += 1
         self.last_command = f'accepted: stop: {response.message}'
         self.publish_status()
