@@ -261,10 +261,19 @@ def summary(run: Run, values: Mapping[str, list[float]]) -> str:
             f'{(after_mean if after_mean is not None else math.nan) * 1e3:.4f} mm')
     if ver.get('after'):
         text += f'; held-out mean {ver["after"]["mean"] * 1e3:.4f} mm'
-    text += '; adopted' if run.adopted else '; not adopted (adopt false)'
+    text += '; adopted' if run.adopted else f'; {not_adopted_text(run)}'
     if any(w.startswith('model inadequate') for w in run.warnings):
         text += '; WARNING: model inadequate (see warnings)'
     return text
+
+
+def not_adopted_text(run: Run) -> str:
+    """What an ``adopt false`` run leaves: its folder (``latest``) holds no calibration.yaml;
+    the output folder's is the last adopted calibration, untouched."""
+    kept = run.base / persist.CALIBRATION_FILE
+    last = f'{kept} keeps the last adopted one' if kept.is_file() else \
+        'none has been adopted yet'
+    return f'not adopted (adopt false): this run wrote no calibration.yaml; {last}'
 
 
 def note_rejections(run: Run, log: Log) -> None:
