@@ -10,7 +10,8 @@ ROS_HOME defaulting to ``~/.ros``; a namespaced node adds its namespace, e.g.
 * ``runs/<UTC time>/``: one folder per run: ``sweep.csv`` (rows written as taken), ``bag/``
   (the run as a rosbag2, ``bag_record``), ``report.md``, ``report.json``, the PNG plots and,
   when adopted, copies of calibration.yaml and the exports; failed runs keep their partial CSV,
-  bag and report;
+  bag and report; a run under way has a report too, rewritten at each stage
+  (``unfinished_text``), so a killed run's folder says how far it got;
 * the exports beside calibration.yaml (``exports``): ``fivebar.ros2_control.xacro``,
   ``cia402_home_offset.yaml``, ``kinematics.yaml``;
 * ``latest``: a symlink to the last successful run's folder.
@@ -192,6 +193,15 @@ def write_calibration(out_dir: Path, text: str, stamp: str) -> tuple[Path, Path]
     remove_stale_temps(out_dir, CALIBRATION_FILE)
     remove_stale_temps(out_dir / HISTORY_DIR, 'calibration-*.yaml')
     return main, copy
+
+
+def unfinished_text(what: str, stage: str, done: int, total: int) -> str:
+    """The message of the report a run writes while it goes on (at each stage, before its
+    outcome replaces it): what a run whose process was killed leaves in its folder."""
+    return (f'did not finish: {stage} was under way ({done} of {total} {what} done) when this '
+            'report was written; the run rewrites it at each stage and with its outcome at the '
+            'end, so if it still says this, the process ended without one (killed?) or the run '
+            'is still going')
 
 
 def run_dir(out_dir: Path, stamp: str) -> Path:

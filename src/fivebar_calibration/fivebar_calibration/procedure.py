@@ -61,6 +61,7 @@ from fivebar_calibration.rig_port import (
     CANCELLED,
     DONE,
     FAILED,
+    FINAL,
     HOMING,
     IDENTIFYING,
     PERSISTING,
@@ -577,7 +578,10 @@ class Procedure:
 
     # -- progress ------------------------------------------------------------------------------
     def _progress(self, state: str, message: str, throttle: bool = False) -> None:
+        stage = state != self.run.state and state not in FINAL
         self.run.state = state
+        if stage and self.run.run_dir is not None:
+            run_record.write_unfinished(self.run, self.node, self._log)
         self._progress_cb(self.run, state, message, throttle)
         self.rec.progress(run_record.progress_status(self.node, self.run, state, message))
 

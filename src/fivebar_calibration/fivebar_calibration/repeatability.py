@@ -334,5 +334,17 @@ class Repeatability:
         })
 
     def _progress(self, state: str, message: str) -> None:
-        self.run.state = state
-        self._progress_cb(self.run, state, message, False)
+        run = self.run
+        stage = state != run.state and state not in (DONE, FAILED, CANCELLED)
+        run.state = state
+        if stage and run.run_dir is not None:
+            # a report while it goes on: a killed run's folder still says how far it got
+            result = {**self._result(False), 'finished': False, 'message':
+                      persist.unfinished_text('homings', state, run.point, run.total)}
+            try:
+                persist.atomic_write(run.folder / persist.REPORT_MD, markdown(result))
+                persist.write_json(run.folder / persist.REPORT_JSON, result)
+            except OSError as exc:
+                self._log('warn', f'report of the run under way not written: '
+                                  f'{exc.strerror or exc}')
+        self._progress_cb(run, state, message, False)

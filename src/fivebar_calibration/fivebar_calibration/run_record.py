@@ -456,6 +456,21 @@ def write_reports(run: Run, result: Mapping[str, Any], plots: Mapping[str, str])
     gc.collect()
 
 
+def write_unfinished(run: Run, node: str, log: Log) -> None:
+    """report.json and report.md of a run under way, rewritten at each stage: a run whose
+    process is killed (no outcome written) still leaves a report saying how far it got.
+    Never fails the run (it is rewritten at the end)."""
+    result = dict(result_dict(run, False, node))
+    result['message'] = persist.unfinished_text('measurements', run.state, run.point,
+                                                run.total)
+    result['finished'] = False
+    try:
+        persist.atomic_write(run.folder / persist.REPORT_MD, report_mod.markdown(result, {}))
+        persist.write_json(run.folder / persist.REPORT_JSON, result)
+    except OSError as exc:
+        log('warn', f'report of the run under way not written: {exc.strerror or exc}')
+
+
 def write_plots(run: Run, sweep, rep) -> dict[str, str]:
     from fivebar_calibration import plots
     mode, folder = run.settings.mode, run.folder
