@@ -4,8 +4,9 @@ Pure Python (no rclpy). Layout under the output folder (default ``$ROS_HOME/five
 ROS_HOME defaulting to ``~/.ros``; a namespaced node adds its namespace, e.g.
 ``~/.ros/fivebar_calibration/robot1``, so two rigs never share a file):
 
-* ``calibration.yaml``: the last good calibration, in ``--params-file`` format for the driver
-  (``<driver node>: ros__parameters: home_position, link_lengths[, link_lengths_extended]``);
+* ``calibration.yaml``: the last good calibration, a parameters file for the driver's
+  ``calibration_file`` (``<driver node>: ros__parameters: home_position, link_lengths[,
+  link_lengths_extended]``, the record, ``calibration_id`` last);
 * ``history/calibration-<UTC time>.yaml``: a copy of every calibration.yaml ever written;
 * ``runs/<UTC time>/``: one folder per run: ``sweep.csv`` (rows written as taken), ``bag/``
   (the run as a rosbag2, ``bag_record``), ``report.md``, ``report.json``, the PNG plots and,
@@ -150,13 +151,30 @@ def params_file_key(driver_fqn: str) -> str:
     return fqn[1:] if fqn.count('/') == 1 else fqn
 
 
+class _Quoted(str):
+    """A string the calibration YAML writes single-quoted (a cut inside it breaks the file)."""
+
+
+class _Dumper(yaml.SafeDumper):
+    pass
+
+
+_Dumper.add_representer(_Quoted, lambda d, v: d.represent_scalar('tag:yaml.org,2002:str',
+                                                                  str(v), style="'"))
+
+
 def calibration_yaml(driver_fqn: str, home_position: Sequence[float],
                      link_lengths: Sequence[float],
                      link_lengths_extended: Sequence[float] | None = (),
                      comment: Mapping[str, Any] | None = None,
                      extra: Mapping[str, Any] | None = None) -> str:
-    """The driver's parameters YAML (--params-file format), SI: rad and m; ``extra``: more
-    parameters after the geometry (a nested mapping gives dotted names: calibration.id)."""
+    """The driver's parameters YAML (a parameters file its ``calibration_file`` loads), SI:
+    rad and m; ``extra``: more parameters after the geometry (a nested mapping gives dotted
+    names: calibration.id).
+
+    ``calibration_id`` comes last, quoted: loaded as a plain ``--params-file`` (which no one
+    checks for the end line) a copy cut short anywhere has no id, or a broken quote that the
+    YAML parser refuses; the driver takes geometry without an id for 'manual'."""
     # link_lengths_extended always: [] tells a restarted driver to use link_lengths
     params: dict[str, Any] = {
         'home_position': [float(v) for v in home_position],
@@ -164,12 +182,16 @@ def calibration_yaml(driver_fqn: str, home_position: Sequence[float],
         'link_lengths_extended': [float(v) for v in (link_lengths_extended or [])],
         **(extra or {}),
     }
-    head = '# fivebar calibration for the driver (--params-file format; rad, m)\n'
+    if 'calibration_id' in params:
+        params['calibration_id'] = _Quoted(params.pop('calibration_id'))
+    head = ('# fivebar calibration for the driver (rad, m): start it with '
+            '-p calibration_file:=<this file>,\n# which checks it whole before adopting it '
+            '(as --params-file nothing checks it)\n')
     head += CALIBRATION_FILE_COMPLETE + '\n'
     for k, v in (comment or {}).items():
         head += f'# {k}: {v}\n'
-    body = yaml.safe_dump({params_file_key(driver_fqn): {'ros__parameters': params}},
-                          default_flow_style=None, sort_keys=False)
+    body = yaml.dump({params_file_key(driver_fqn): {'ros__parameters': params}},
+                     Dumper=_Dumper, default_flow_style=None, sort_keys=False)
     return head + body + CALIBRATION_FILE_END + '\n'
 
 

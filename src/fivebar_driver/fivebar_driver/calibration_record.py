@@ -59,6 +59,22 @@ def dropped(changes: Mapping[str, Any], nominal: Mapping[str, Any]) -> dict[str,
     return {k: v for k, v in {**nominal, **NO_RECORD}.items() if k not in changes}
 
 
+def start_additions(start: Mapping[str, Any], nominal: Mapping[str, Any]) -> dict[str, Any]:
+    """Values to set at start when the start values (``-p``, ``--params-file``) hold a geometry
+    other than ``nominal`` without a ``calibration_id``: 'manual' and no record, as a write of
+    that geometry at run time (``manual_additions``); {} else. A calibration.yaml loaded as
+    ``--params-file`` and cut short has no id (it is written last): never a calibration."""
+    if start.get(names.P_CALIBRATION_ID):
+        return {}
+    return dict(MANUAL) if not_nominal(start, nominal) else {}
+
+
+def not_nominal(values: Mapping[str, Any], nominal: Mapping[str, Any]) -> list[str]:
+    """The geometry parameters of ``values`` that differ from ``nominal``."""
+    return [n for n in params.GEOMETRY if n in values and not np.array_equal(
+        np.asarray(values[n], dtype=float), np.asarray(nominal[n], dtype=float))]
+
+
 def lease_duration(changes: Mapping[str, Any]) -> float:
     """Seconds of the lease this set asks for: > 0 only for a geometry set carrying a lease."""
     lease = changes.get(names.P_CALIBRATION_LEASE, 0.0)

@@ -90,6 +90,8 @@ class DriverNode(Node):
             # values given at start are checked as strictly as later writes
             self.get_logger().error(f'start values refused ({reason}); using nominal values')
             self._set_values(nominal)
+        else:
+            self._manual_start(nominal)
         self.calibration_status = self._load_calibration_file(nominal)
         self.hardware = self._start_hardware()
         self.backend = self.hardware.motors
@@ -222,6 +224,18 @@ class DriverNode(Node):
             singularity_margin=self.value(names.P_SINGULARITY_MARGIN),
             index_margin=self.value(names.P_INDEX_MARGIN),
             refuse_index_risk=self.value(names.P_REFUSE_INDEX_RISK))
+
+    def _manual_start(self, nominal: dict) -> None:
+        """A geometry given at start without a calibration_id is 'manual', as at run time."""
+        start = {n: self.value(n) for n in (*params.GEOMETRY, names.P_CALIBRATION_ID)}
+        extra = calibration_record.start_additions(start, nominal)
+        if extra:
+            given = ', '.join(calibration_record.not_nominal(start, nominal))
+            self.get_logger().warning(
+                f'{given} given at start without a {names.P_CALIBRATION_ID}: running on them '
+                f'as {names.CALIBRATION_MANUAL}, no calibration record (a calibration.yaml '
+                f'is loaded checked whole with -p {names.P_CALIBRATION_FILE}:=PATH)')
+            self._set_values(extra)
 
     def _load_calibration_file(self, nominal: dict) -> str:
         """Adopt the calibration file whole, or keep the start values and say why."""
