@@ -16,6 +16,8 @@ and ``node_common.spin_once_locked(executor, node.ticker.lock)``.
 from __future__ import annotations
 
 import math
+import os
+import socket
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -69,10 +71,21 @@ def _bool(flag: bool) -> str:
     return names.FLAG_TRUE if flag else names.FLAG_FALSE
 
 
+def started_before(other: str, mine: str) -> bool:
+    """Did the driver process ``other`` (a ``~/status`` ``instance``: '<start ns> <pid>@<host>')
+    start before ``mine``? Equal or unreadable instances: False (no namesake to yield to)."""
+    try:
+        return other != mine and (int(other.split()[0]), other) < (int(mine.split()[0]), mine)
+    except (ValueError, IndexError):
+        return False
+
+
 class DriverNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to ``Node`` (an in-process test's context, parameter overrides)."""
         super().__init__(names.DRIVER_NODE, **kwargs)
+        #: this process, on ~/status: a namesake on the domain tells itself apart by it
+        self.instance = f'{time.time_ns()} {os.getpid()}@{socket.gethostname()}'
         declare_parameters(self, (hardware.backend_param(hardware.MOTOR_BACKENDS),
                                   *params.DRIVER_PARAMS))
         self.bounds = params.GeometryBounds(
@@ -161,6 +174,10 @@ class DriverNode(Node):
         self.pub_pose = qos.publisher(self, PoseStamped, names.CORRECTED_POSE, qos.STATE)
         self.pub_status = qos.publisher(self, DiagnosticStatus, names.DRIVER_STATUS,
                                         qos.LATCHED)
+        # another node of this name on this domain publishes here too: the latched status of a
+        # live one reaches this one within discovery (a killed one's cannot: its writer is gone)
+        qos.subscription(self, DiagnosticStatus, names.DRIVER_STATUS, self._on_namesake,
+                         qos.LATCHED_EVERY_WRITER)
         self.pub_diag = qos.publisher(self, DiagnosticArray, names.DIAGNOSTICS, qos.STATE)
         self.simulation = self.hardware.simulation
         if self.simulation is not None:
@@ -437,6 +454,18 @@ class DriverNode(Node):
         return response
 
     # -- status ----------------------------------------------------------------------------
+    def _on_namesake(self, msg: DiagnosticStatus) -> None:
+        """A ~/status from another process of this node's name: the later one of the two stops
+        (one FATAL line, exit 1); the earlier one goes on (the other is stopping)."""
+        other = conversions.diagnostic_values(msg).get(names.DRIVER_KEY_INSTANCE, '')
+        if started_before(other, self.instance):
+            where = other.split(maxsplit=1)[-1]
+            raise StartupError(
+                f'another node named {self.get_fully_qualified_name()} runs on this ROS domain '
+                f'(process {where}, started before this one): the commands, services and '
+                'parameters meant for one would reach either; stop it, or start this driver in '
+                'a namespace of its own (--ros-args -r __ns:=/robot2)')
+
     def _publish_loop_diagnostics(self) -> None:
         """Control-loop health on /diagnostics (1 Hz): lets a subscriber count what it lost.
 
@@ -481,6 +510,7 @@ class DriverNode(Node):
             names.DRIVER_KEY_CALIBRATION_FILE: self.calibration_status,
             names.DRIVER_KEY_BACKEND: self.value(names.P_BACKEND),
             names.DRIVER_KEY_FAULT: c.reading.fault,
+            names.DRIVER_KEY_INSTANCE: self.instance,
             **self.hardware.status,
             **self.calibration.status_values(),
         }

@@ -194,6 +194,7 @@ DRIVER_KEY_BACKEND = 'backend'           # P_BACKEND choice the driver runs on
 DRIVER_KEY_SIM_PROFILE = 'sim_profile'   # simulation profile name (sim backend only)
 DRIVER_KEY_FAULT = 'fault'               # '' or the one-line drive fault (motion refused)
 DRIVER_KEY_CAN = 'can_bus'               # cia402 backend: interface, channel, node ids
+DRIVER_KEY_INSTANCE = 'instance'         # '<start ns> <pid>@<host>': which process this is
 DRIVER_KEY_ROBOT_ID = 'robot_id'         # P_ROBOT_ID
 DRIVER_KEY_CALIBRATION_ID = 'calibration_id'  # '' | 'manual' | the id
 DRIVER_KEY_CALIBRATION_DATE = 'calibration_date'  # ISO 8601 UTC or ''

@@ -32,6 +32,13 @@ LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+# A reader of a latched topic that must see every writer's sample (a driver listening for a
+# namesake on its own ~/status): one history for all writers, so depth 1 would let the reader's
+# own next status overwrite the other's latched one before it is taken.
+LATCHED_EVERY_WRITER = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 # rclpy gives every publisher and subscription QoS-event waitables by default, and its executor
 # rebuilds the wait set from all of them on every wake-up: at 1 kHz that costs more than the
 # control loop itself. An endpoint created or destroyed while another thread spins must go
