@@ -37,12 +37,11 @@ def test_a_run_not_adopted_says_it_wrote_no_calibration_file(tmp_path):
     assert result['message'] in (run.folder / persist.REPORT_MD).read_text()
 
 
-def test_after_an_adopted_run_it_names_the_calibration_file_that_stays(tmp_path):
-    first, _ = calibrate(tmp_path)
-    kept = first.base / persist.CALIBRATION_FILE
-    text = kept.read_text()
+def test_with_a_calibration_in_the_output_folder_it_names_the_one_that_stays(tmp_path):
+    kept = tmp_path / persist.CALIBRATION_FILE   # an earlier adopted run's
+    kept.write_text('# the last adopted calibration\n')
     run, result = calibrate(tmp_path, adopt=False)
     assert f'this run wrote no calibration.yaml; {kept} keeps the last adopted one' in \
         result['message']
-    assert kept.read_text() == text
-    assert latest(run) == os.path.realpath(run.folder) != os.path.realpath(first.folder)
+    assert kept.read_text() == '# the last adopted calibration\n'
+    assert latest(run) == os.path.realpath(run.folder)
