@@ -80,6 +80,17 @@ def started_before(other: str, mine: str) -> bool:
         return False
 
 
+def namesake_reason(other: str, mine: str, fqn: str) -> str | None:
+    """Why the driver process ``mine`` must stop: ``other`` of the same name ``fqn`` started
+    before it on this ROS domain; None when not (the later one of two stops)."""
+    if not started_before(other, mine):
+        return None
+    return (f'another node named {fqn} runs on this ROS domain (process '
+            f'{other.split(maxsplit=1)[-1]}, started before this one): the commands, services '
+            'and parameters meant for one would reach either; stop it, or start this driver in '
+            'a namespace of its own (--ros-args -r __ns:=/robot2)')
+
+
 class DriverNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to ``Node`` (an in-process test's context, parameter overrides)."""
@@ -455,16 +466,11 @@ class DriverNode(Node):
 
     # -- status ----------------------------------------------------------------------------
     def _on_namesake(self, msg: DiagnosticStatus) -> None:
-        """A ~/status from another process of this node's name: the later one of the two stops
-        (one FATAL line, exit 1); the earlier one goes on (the other is stopping)."""
-        other = conversions.diagnostic_values(msg).get(names.DRIVER_KEY_INSTANCE, '')
-        if started_before(other, self.instance):
-            where = other.split(maxsplit=1)[-1]
-            raise StartupError(
-                f'another node named {self.get_fully_qualified_name()} runs on this ROS domain '
-                f'(process {where}, started before this one): the commands, services and '
-                'parameters meant for one would reach either; stop it, or start this driver in '
-                'a namespace of its own (--ros-args -r __ns:=/robot2)')
+        """A ~/status of another process of this name: the later one stops (FATAL, exit 1)."""
+        reason = namesake_reason(conversions.diagnostic_values(msg).get(
+            names.DRIVER_KEY_INSTANCE, ''), self.instance, self.get_fully_qualified_name())
+        if reason:
+            raise StartupError(reason)
 
     def _publish_loop_diagnostics(self) -> None:
         """Control-loop health on /diagnostics (1 Hz): lets a subscriber count what it lost.
