@@ -200,7 +200,8 @@ def predict_accuracy(run: Run, rep, sweep, log: Log) -> None:
     rig = run.described
     try:
         from fivebar_calibration.identification.analysis import prediction
-        amap = prediction.from_report(rep, np.asarray(sweep.targets, dtype=float),
+        # the region the robot swept, where corrected_pose puts it: not the nominal targets
+        amap = prediction.from_report(rep, prediction.swept_points(rep.params, sweep.dq),
                                       sweep.zero_dq, margin=rig.margin, lower=rig.lower,
                                       upper=rig.upper)
     except Exception as exc:  # the prediction is a bonus of a calibration
@@ -291,13 +292,22 @@ def summary(run: Run, values: Mapping[str, list[float]]) -> str:
             f'{(after_mean if after_mean is not None else math.nan) * 1e3:.4f} mm')
     if ver.get('after'):
         text += f'; held-out mean {ver["after"]["mean"] * 1e3:.4f} mm'
-    text += '; adopted' if run.adopted else '; not adopted (adopt false)'
+    text += '; adopted' if run.adopted else f'; {not_adopted_text(run)}'
     if any(w.startswith('model inadequate') for w in run.warnings):
         text += '; WARNING: model inadequate (see warnings)'
     if any(w.startswith(HELD_OUT_WARNING) for w in run.warnings):
         ratio = ver.get('ratio_to_floor') or math.nan
         text += f'; WARNING: held-out error {ratio:.1f} x the noise floor (see warnings)'
     return text
+
+
+def not_adopted_text(run: Run) -> str:
+    """What an ``adopt false`` run leaves: its folder (``latest``) holds no calibration.yaml;
+    the output folder's is the last adopted calibration, untouched."""
+    kept = run.base / persist.CALIBRATION_FILE
+    last = f'{kept} keeps the last adopted one' if kept.is_file() else \
+        'none has been adopted yet'
+    return f'not adopted (adopt false): this run wrote no calibration.yaml; {last}'
 
 
 def note_rejections(run: Run, log: Log) -> None:
@@ -383,15 +393,27 @@ def calibration_of(run: Run, values: Mapping[str, list[float]]) -> exports.Calib
                                   rig.robot_id)
 
 
+def calibrated_points(run: Run, values: Mapping[str, list[float]]) -> np.ndarray:
+    """(N, 2) m: the sweep's points where the calibration ``values`` puts them, i.e. where the
+    driver's ``corrected_pose`` will say the robot was: the plan's joint increments through
+    the calibrated model. The plan's targets are the nominal model's, which the robot never
+    reached (millimetres off: the error the calibration removes)."""
+    model = FiveBarParams.from_parameters(
+        values[names.P_HOME_POSITION], values[names.P_LINK_LENGTHS],
+        values.get(names.P_LINK_LENGTHS_EXTENDED) or ())
+    return kinematics.forward(model.home + run.planned.dq, model, classify=False).values
+
+
 def calibration_record(run: Run, values: Mapping[str, list[float]],
                        lease: float = 0.0) -> dict[str, Any]:
     """The calibration's record (the driver's parameters of docs/CONTRACT.md): its id, date,
-    robot, the switch-to-index of its homing and the region its sweep covered; ``lease`` s
+    robot, the switch-to-index of its homing and the region its sweep covered
+    (``calibrated_points``, in the frame of ``corrected_pose``); ``lease`` s
     asked with it (0 in a file: a file is permanent). Kept in the result as well."""
     cal = calibration_of(run, values)
     d0 = np.asarray(run.result.get('switch_to_index') or [math.nan, math.nan], dtype=float)
     record = rules.calibration_record(cal.id, run.started, run.described.robot_id, d0,
-                                      rules.bounding_box(run.planned.points), lease)
+                                      rules.bounding_box(calibrated_points(run, values)), lease)
     run.result['calibration_id'] = cal.id
     run.result['calibration_record'] = {k: v for k, v in record.items()
                                         if k != names.P_CALIBRATION_LEASE}
@@ -491,6 +513,21 @@ def write_reports(run: Run, result: Mapping[str, Any], plots: Mapping[str, str])
     # freed): collect them now, so that back-to-back runs hold steady memory
     # (bench/bench_soak.py: +17 % over 20 runs without this)
     gc.collect()
+
+
+def write_unfinished(run: Run, node: str, log: Log) -> None:
+    """report.json and report.md of a run under way, rewritten at each stage: a run whose
+    process is killed (no outcome written) still leaves a report saying how far it got.
+    Never fails the run (it is rewritten at the end)."""
+    result = dict(result_dict(run, False, node))
+    result['message'] = persist.unfinished_text('measurements', run.state, run.point,
+                                                run.total)
+    result['finished'] = False
+    try:
+        persist.atomic_write(run.folder / persist.REPORT_MD, report_mod.markdown(result, {}))
+        persist.write_json(run.folder / persist.REPORT_JSON, result)
+    except OSError as exc:
+        log('warn', f'report of the run under way not written: {exc.strerror or exc}')
 
 
 def write_plots(run: Run, sweep, rep) -> dict[str, str]:

@@ -5,7 +5,10 @@ robot, switch-to-index d0, calibrated region) and, to adopt on trial, ``calibrat
 one atomic set. A person's geometry write carries none of it: ``manual_additions`` adds what
 makes it honest (``calibration_id`` 'manual', the records that no longer describe the geometry
 cleared), in the same set, so the parameter services show what the driver runs on.
-``lease_duration`` says whether a set starts a lease (``lease.CalibrationLease``);
+A record written alone while a homing's index slip stands (``index_slip.record_write``) may
+not make the driver forget that slip: cleared, the calibration is dropped (``dropped``: the
+nominal geometry, no record, in the same set). ``lease_duration`` says whether a set starts a
+lease (``lease.CalibrationLease``);
 ``status_values`` gives the ``~/status`` keys of all this.
 """
 
@@ -23,10 +26,11 @@ from fivebar_interfaces_py.model import kinematics
 if TYPE_CHECKING:
     from fivebar_driver.control.controller import Controller
 
-#: What a geometry write without ``calibration_id`` also sets.
+#: What a geometry write without ``calibration_id`` also sets (no lease unless it asks for
+#: one: the parameter must not go on showing the last adoption's).
 MANUAL = {names.P_CALIBRATION_ID: names.CALIBRATION_MANUAL, names.P_CALIBRATION_DATE: '',
           names.P_CALIBRATION_ROBOT_ID: '', names.P_CALIBRATION_SWITCH_TO_INDEX: [],
-          names.P_CALIBRATED_REGION: []}
+          names.P_CALIBRATED_REGION: [], names.P_CALIBRATION_LEASE: 0.0}
 #: The record of nominal values (no calibration file, or one refused): none.
 NO_RECORD = {**MANUAL, names.P_CALIBRATION_ID: ''}
 
@@ -43,6 +47,33 @@ def manual_additions(changes: Mapping[str, Any]) -> dict[str, Any]:
     if not changes_geometry(changes) or names.P_CALIBRATION_ID in changes:
         return {}
     return {k: v for k, v in MANUAL.items() if k not in changes}
+
+
+def record_only(changes: Mapping[str, Any]) -> bool:
+    """A set that writes ``calibration_switch_to_index`` without the geometry it describes."""
+    return names.P_CALIBRATION_SWITCH_TO_INDEX in changes and not changes_geometry(changes)
+
+
+def dropped(changes: Mapping[str, Any], nominal: Mapping[str, Any]) -> dict[str, Any]:
+    """Values to add to a set that drops the calibration (``index_slip.record_write`` DROP):
+    the ``nominal`` geometry and no record (calibration_id ''); keys the set gives are kept."""
+    return {k: v for k, v in {**nominal, **NO_RECORD}.items() if k not in changes}
+
+
+def start_additions(start: Mapping[str, Any], nominal: Mapping[str, Any]) -> dict[str, Any]:
+    """Values to set at start when the start values (``-p``, ``--params-file``) hold a geometry
+    other than ``nominal`` without a ``calibration_id``: 'manual' and no record, as a write of
+    that geometry at run time (``manual_additions``); {} else. A calibration.yaml loaded as
+    ``--params-file`` and cut short has no id (it is written last): never a calibration."""
+    if start.get(names.P_CALIBRATION_ID):
+        return {}
+    return dict(MANUAL) if not_nominal(start, nominal) else {}
+
+
+def not_nominal(values: Mapping[str, Any], nominal: Mapping[str, Any]) -> list[str]:
+    """The geometry parameters of ``values`` that differ from ``nominal``."""
+    return [n for n in params.GEOMETRY if n in values and not np.array_equal(
+        np.asarray(values[n], dtype=float), np.asarray(nominal[n], dtype=float))]
 
 
 def lease_duration(changes: Mapping[str, Any]) -> float:

@@ -17,6 +17,8 @@ node.ticker.lock)``.
 from __future__ import annotations
 
 import math
+import os
+import socket
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -73,10 +75,32 @@ def _bool(flag: bool) -> str:
     return names.FLAG_TRUE if flag else names.FLAG_FALSE
 
 
+def started_before(other: str, mine: str) -> bool:
+    """Did the driver process ``other`` (a ``~/status`` ``instance``: '<start ns> <pid>@<host>')
+    start before ``mine``? Equal or unreadable instances: False (no namesake to yield to)."""
+    try:
+        return other != mine and (int(other.split()[0]), other) < (int(mine.split()[0]), mine)
+    except (ValueError, IndexError):
+        return False
+
+
+def namesake_reason(other: str, mine: str, fqn: str) -> str | None:
+    """Why the driver process ``mine`` must stop: ``other`` of the same name ``fqn`` started
+    before it on this ROS domain; None when not (the later one of two stops)."""
+    if not started_before(other, mine):
+        return None
+    return (f'another node named {fqn} runs on this ROS domain (process '
+            f'{other.split(maxsplit=1)[-1]}, started before this one): the commands, services '
+            'and parameters meant for one would reach either; stop it, or start this driver in '
+            'a namespace of its own (--ros-args -r __ns:=/robot2)')
+
+
 class DriverNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         """``kwargs`` go to ``Node`` (an in-process test's context, parameter overrides)."""
         super().__init__(names.DRIVER_NODE, **kwargs)
+        #: this process, on ~/status: a namesake on the domain tells itself apart by it
+        self.instance = f'{time.time_ns()} {os.getpid()}@{socket.gethostname()}'
         declare_parameters(self, (hardware.backend_param(hardware.MOTOR_BACKENDS),
                                   *params.DRIVER_PARAMS))
         self.bounds = params.GeometryBounds(
@@ -94,6 +118,8 @@ class DriverNode(Node):
             # values given at start are checked as strictly as later writes
             self.get_logger().error(f'start values refused ({reason}); using nominal values')
             self._set_values(nominal)
+        else:
+            self._manual_start(nominal)
         self.calibration_status = self._load_calibration_file(nominal)
         self.hardware = self._start_hardware()
         self.backend = self.hardware.motors
@@ -163,6 +189,10 @@ class DriverNode(Node):
         self.pub_pose = qos.publisher(self, PoseStamped, names.CORRECTED_POSE, qos.STATE)
         self.pub_status = qos.publisher(self, DiagnosticStatus, names.DRIVER_STATUS,
                                         qos.LATCHED)
+        # another node of this name on this domain publishes here too: the latched status of a
+        # live one reaches this one within discovery (a killed one's cannot: its writer is gone)
+        qos.subscription(self, DiagnosticStatus, names.DRIVER_STATUS, self._on_namesake,
+                         qos.LATCHED_EVERY_WRITER)
         self.pub_diag = qos.publisher(self, DiagnosticArray, names.DIAGNOSTICS, qos.STATE)
         self.simulation = self.hardware.simulation
         if self.simulation is not None:
@@ -227,6 +257,18 @@ class DriverNode(Node):
             index_margin=self.value(names.P_INDEX_MARGIN),
             refuse_index_risk=self.value(names.P_REFUSE_INDEX_RISK))
 
+    def _manual_start(self, nominal: dict) -> None:
+        """A geometry given at start without a calibration_id is 'manual', as at run time."""
+        start = {n: self.value(n) for n in (*params.GEOMETRY, names.P_CALIBRATION_ID)}
+        extra = calibration_record.start_additions(start, nominal)
+        if extra:
+            given = ', '.join(calibration_record.not_nominal(start, nominal))
+            self.get_logger().warning(
+                f'{given} given at start without a {names.P_CALIBRATION_ID}: running on them '
+                f'as {names.CALIBRATION_MANUAL}, no calibration record (a calibration.yaml '
+                f'is loaded checked whole with -p {names.P_CALIBRATION_FILE}:=PATH)')
+            self._set_values(extra)
+
     def _load_calibration_file(self, nominal: dict) -> str:
         """Adopt the calibration file whole, or keep the start values and say why."""
         path = self.value(names.P_CALIBRATION_FILE)
@@ -257,7 +299,8 @@ class DriverNode(Node):
         c = self.controller
         reason = params.check_driver_write(changes, current, self.bounds, busy,
                                            c.reading.counts * c.step + c.home_shift,
-                                           self.value(names.P_ROBOT_ID), self.index_period)
+                                           self.value(names.P_ROBOT_ID), self.index_period) \
+            or self.calibration.check(changes)
         adopt = self.hardware.adopt_home
         if reason is None and names.P_HOME_POSITION in changes and adopt is not None:
             # the one side effect, last: the drives' home offset (write_home_offset); a drive
@@ -416,13 +459,23 @@ class DriverNode(Node):
         response.message = self.controller.stop()
         response.success = True
         if was_homing:
-            self._finish_home(HomingResult(False, 'homing aborted by ~/stop: not homed'))
+            # asked for (a cancel, a person): no error; the homing's caller gets the failure
+            result = HomingResult(False, 'homing aborted by ~/stop: not homed')
+            self.get_logger().info(result.message)
+            self._finish_home(result, log=False)
         self.accepted += 1
         self.last_command = f'accepted: stop: {response.message}'
         self.publish_status()
         return response
 
     # -- status ----------------------------------------------------------------------------
+    def _on_namesake(self, msg: DiagnosticStatus) -> None:
+        """A ~/status of another process of this name: the later one stops (FATAL, exit 1)."""
+        reason = namesake_reason(conversions.diagnostic_values(msg).get(
+            names.DRIVER_KEY_INSTANCE, ''), self.instance, self.get_fully_qualified_name())
+        if reason:
+            raise StartupError(reason)
+
     def _publish_loop_diagnostics(self) -> None:
         """Control-loop health on /diagnostics (1 Hz): lets a subscriber count what it lost.
 
@@ -467,6 +520,7 @@ class DriverNode(Node):
             names.DRIVER_KEY_CALIBRATION_FILE: self.calibration_status,
             names.DRIVER_KEY_BACKEND: self.value(names.P_BACKEND),
             names.DRIVER_KEY_FAULT: c.reading.fault,
+            names.DRIVER_KEY_INSTANCE: self.instance,
             **self.hardware.status,
             **self.calibration.status_values(),
         }
@@ -478,6 +532,9 @@ class DriverNode(Node):
         if c.slip.any:
             level, message = DiagnosticStatus.WARN, f'{c.state}; index slip ' + (
                 'refused' if c.slip_refused else 'corrected')
+        if self.calibration.dropped:
+            level, message = DiagnosticStatus.WARN, (f'{message}; uncalibrated: calibration '
+                                                     'dropped after an index slip')
         if self.calibration_status.startswith('error'):
             level, message = DiagnosticStatus.ERROR, f'{message}; calibration file not adopted'
         if c.reading.fault:
