@@ -160,9 +160,7 @@ def check(name: str, value: Any) -> str | None:
     elif isinstance(d, str):
         if not isinstance(value, str):
             return f'{name} must be a string'
-        if spec.choices and value not in spec.choices:
-            return f'{name} must be one of {", ".join(spec.choices)}, got {value!r}'
-        return None
+        return spec.choice_error(value)
     elif isinstance(d, list):
         try:
             values = [float(v) for v in value]

@@ -8,7 +8,9 @@ int -> integer, bool -> bool, str -> string, list -> double[]) unless ``type`` n
 ``'integer[]'`` for a list of integers.
 
 ``choices`` and ``length`` are documentation and descriptor text (``additional_constraints``):
-rclpy has no such checks, the node's on-set callback makes them with its own one-line reasons.
+rclpy has no such checks. ``declare_parameters`` refuses a start value outside ``choices``
+(``choice_error``); the node's on-set callback makes the checks of later writes with its own
+one-line reasons.
 """
 
 from __future__ import annotations
@@ -61,6 +63,13 @@ class ParamSpec:
     def describe(self) -> str:
         """Descriptor text: the description and its unit, e.g. ``velocity limit [rad/s]``."""
         return f'{self.description} [{self.unit}]' if self.unit else self.description
+
+    def choice_error(self, value: Any) -> str | None:
+        """The one-line refusal of a value outside ``choices`` (None: allowed or no choices);
+        the same words at start and for a write at run time."""
+        if self.choices and value not in self.choices:
+            return f'{self.name} must be one of {", ".join(self.choices)}, got {value!r}'
+        return None
 
     def constraints(self) -> str:
         """What the value must be beyond its type and range, for ``additional_constraints``."""

@@ -10,8 +10,9 @@ A node declares its parameters at start; rclpy refuses a ``-p`` / ``--params-fil
 wrong type or outside the descriptor's range with an exception. Every fivebar node turns that
 into one line (``StartupError``: FATAL in the log, non-zero exit), never a traceback. Types are
 strict, as in rclpy: ``-p time_scale:=10`` is an integer and a double parameter refuses it; the
-line says how to write the value instead (``10.0``). Runtime writes (``ros2 param set``) are
-refused by rclpy with the same reason in the answer.
+line says how to write the value instead (``10.0``). A value outside a parameter's ``choices``
+is refused at start with the words a runtime write gets. Runtime writes (``ros2 param set``)
+are refused by rclpy with the same reason in the answer.
 """
 
 from __future__ import annotations
@@ -124,6 +125,9 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> None:
             _declare(node, spec)
         except START_VALUE_ERRORS as exc:
             raise StartupError(start_value_error(spec.name, exc)) from None
+        reason = spec.choice_error(node.get_parameter(spec.name).value)
+        if reason:
+            raise StartupError(f'bad start value: {reason}')
 
 
 def parameter_value(node: Node, name: str) -> Any:
