@@ -35,6 +35,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
+from fivebar_interfaces_py.param_spec import wants_help
+
 from .cli_args import calibrate_parser, split_args
 from .cli_outcome import (
     EXIT_FAILED,
@@ -150,11 +152,14 @@ def emit_finished(outcome: Outcome, args: argparse.Namespace,
 
 # -- ROS plumbing ---------------------------------------------------------------------------------
 
-def _init(ros_args: list[str]) -> None:
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
+def _init(ros_args: list[str], node: bool = True) -> None:
+    """rclpy.init after a check of the ROS arguments (``parameters.start_ros``); ``node``: they
+    are the calibration node's (its ``-p`` names and types are checked too). StartupError
+    (one line) for arguments or start values that cannot be used."""
+    from fivebar_calibration import settings as cfg
+    from fivebar_interfaces_py.parameters import start_ros
     # our own SIGINT/SIGTERM handling (INTERRUPTS): a run is cancelled before we exit
-    rclpy.init(args=['calibrate', *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    start_ros('calibrate', ros_args, tuple(cfg.PARAMETERS.values()) if node else None)
 
 
 class Spinner:
@@ -251,6 +256,7 @@ def run_node(ros_args: list[str]) -> int:
     from rclpy.executors import ExternalShutdownException
 
     from fivebar_calibration.calibration_node import CalibrationNode
+    from fivebar_interfaces_py.parameters import StartupError
     node = spinner = None
     try:
         _init(ros_args)
@@ -261,7 +267,7 @@ def run_node(ros_args: list[str]) -> int:
             pass
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:  # a bad start value: one FATAL line, no traceback
+    except (ValueError, StartupError) as exc:  # a bad start value: one FATAL line, no traceback
         from rclpy.logging import get_logger
         get_logger('calibrate').fatal(str(exc))
         return EXIT_USAGE
@@ -299,11 +305,12 @@ class OnceRun:
         if not self.args.verbose:
             # the node's log would break up the progress bar; warnings and errors still show
             ros_args = [*(ros_args or ['--ros-args']), '--log-level', 'warn']
+        from fivebar_interfaces_py.parameters import StartupError
         try:
-            _init(ros_args)
             try:
+                _init(ros_args)
                 self.node = CalibrationNode()
-            except ValueError as exc:
+            except (ValueError, StartupError) as exc:
                 return emit(Outcome(EXIT_USAGE, str(exc)), self.args.json)
             INTERRUPTS.quiet()   # threads from here on: polled, never raised (Interrupts)
             self.spinner = spin(self.node)
@@ -370,6 +377,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         own, ros_args = split_args(sys.argv[1:] if argv is None else argv)
         p = calibrate_parser()
+        if wants_help(ros_args):   # -h after --ros-args: ours too, not rcl's
+            own = ['-h']
         try:
             args = p.parse_args(own)
         except SystemExit as exc:  # -h (0) or a bad argument (2), as argparse decided

@@ -276,9 +276,14 @@ class ClientSession:
 def run_client(args: argparse.Namespace, ros_args: list[str]) -> int:
     """``calibrate --client``."""
     import rclpy
+
+    from fivebar_interfaces_py.parameters import StartupError
     node = spinner = None
     try:
-        _init(ros_args)
+        try:
+            _init(ros_args, node=False)
+        except StartupError as exc:
+            return emit(co.Outcome(co.EXIT_USAGE, str(exc)), args.json)
         node = rclpy.create_node('calibrate_client')
         INTERRUPTS.quiet()   # threads from here on: polled, never raised (Interrupts)
         spinner = spin(node)

@@ -6,7 +6,10 @@ publish: publisher's context is invalid`` or the executor's ``failed to initiali
 ``run`` therefore starts rclpy without them and turns SIGINT and SIGTERM into a stop request
 (``StopSignals``): the executor finishes the callback it is in and returns, the node stops the
 robot and its timers (``close``), is destroyed, and only then does the context go. A requested
-stop exits with code 0, a ``StartupError`` with 1 (one FATAL line, no traceback).
+stop exits with code 0, a ``StartupError`` with 1 (one FATAL line, no traceback), ROS arguments
+that cannot be used (``parameters.ArgumentError``: unknown, unparsable, a missing
+``--params-file``, a ``-p`` name the node does not have) with 2, as a wrong argument of its own.
+``-h`` prints the parameters, also after ``--ros-args``.
 """
 
 from __future__ import annotations
@@ -32,10 +35,9 @@ from rclpy.executors import (
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.logging import get_logger
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
-from fivebar_interfaces_py.param_spec import ParamSpec, usage
-from fivebar_interfaces_py.parameters import StartupError
+from fivebar_interfaces_py.param_spec import ParamSpec, usage, wants_help
+from fivebar_interfaces_py.parameters import ArgumentError, StartupError, start_ros
 
 F = TypeVar('F', bound=Callable[..., Any])
 
@@ -212,7 +214,7 @@ def _arguments(args: Sequence[str] | None, prog: str, summary: str,
     """(ROS arguments, 0), or (None, exit code) after -h or a wrong argument."""
     argv = list(sys.argv[1:] if args is None else args)
     mine = argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv
-    if '-h' in mine or '--help' in mine:
+    if '-h' in mine or '--help' in mine or wants_help(argv):
         print(usage(prog, summary, specs))
         return None, 0
     if mine:
@@ -239,7 +241,7 @@ def run(args: Sequence[str] | None, prog: str, summary: str, specs: Sequence[Par
     node = executor = None
     ticker: Ticker | None = None
     try:
-        rclpy.init(args=[prog, *argv], signal_handler_options=SignalHandlerOptions.NO)
+        start_ros(prog, argv, specs)   # rclpy.init, after a check of the ROS arguments
         executor = SingleThreadedExecutor()
         node = make_node()
         executor.add_node(node)
@@ -257,6 +259,9 @@ def run(args: Sequence[str] | None, prog: str, summary: str, specs: Sequence[Par
             spin_once_locked(executor, lock)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ArgumentError as exc:
+        get_logger(prog).fatal(str(exc))
+        code = 2
     except StartupError as exc:
         get_logger(prog).fatal(str(exc))
         code = 1

@@ -19,6 +19,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+#: rcl's flags (after ``--ros-args``) that take a value, the next argument.
+ROS_VALUE_FLAGS = ('-p', '--param', '-r', '--remap', '--params-file', '-e', '--enclave',
+                   '--log-level', '--log-config-file', '--log-file-name')
 #: ROS parameter types by name, as ``declare_parameters`` maps them to rclpy's.
 TYPES = ('bool', 'integer', 'double', 'string', 'bool[]', 'integer[]', 'double[]', 'string[]')
 # bool before int: True is an int too
@@ -111,3 +114,29 @@ def usage(prog: str, summary: str, specs: Sequence[ParamSpec]) -> str:
         lines.append(f'  {s.name} ({s.type_text}{unit}{ro}{rng}{choices}) default {s.default!r}')
         lines.append(f'      {s.description}')
     return '\n'.join(lines)
+
+
+def ros_tokens(args: Sequence[str]) -> list[tuple[str, str | None]]:
+    """(flag, its value or None) of every argument between ``--ros-args`` and ``--``."""
+    out: list[tuple[str, str | None]] = []
+    argv = list(args)
+    in_ros = False
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a == '--ros-args':
+            in_ros = True
+        elif a == '--':
+            in_ros = False
+        elif in_ros and a in ROS_VALUE_FLAGS:
+            out.append((a, argv[i + 1] if i + 1 < len(argv) else None))
+            i += 1
+        elif in_ros:
+            out.append((a, None))
+        i += 1
+    return out
+
+
+def wants_help(args: Sequence[str]) -> bool:
+    """True if ``-h`` or ``--help`` stands among the ROS arguments as a flag of its own."""
+    return any(flag in ('-h', '--help') for flag, _ in ros_tokens(args))
