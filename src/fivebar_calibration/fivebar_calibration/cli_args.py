@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+import contextlib
+import os
+import sys
+from collections.abc import Iterator, Sequence
 
 
 def split_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
@@ -44,3 +47,17 @@ def calibrate_parser() -> argparse.ArgumentParser:
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     p.add_argument('--verbose', action='store_true', help="--once: show the node's log")
     return p
+
+
+@contextlib.contextmanager
+def reader_may_stop() -> Iterator[None]:
+    """Around what a command prints on stdout: a reader that stops reading early (``| head``)
+    ends the output quietly, with no BrokenPipeError, here or at the interpreter's exit."""
+    try:
+        yield
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # nobody reads any more: what is left goes nowhere (Python's own flush at exit too)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)

@@ -378,9 +378,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'{PROG}: error: unexpected {type(exc).__name__}: {exc}'.splitlines()[0],
               file=sys.stderr)
         return 2
+    from .cli_args import reader_may_stop
     lines = advice(rep)
     for line in lines:
         _warn(line)
+    with reader_may_stop():   # | head: the exit code is still the identification's
+        _print(args, rep, kf, text, practice, lines)
+    return 0 if rep.success else 1
+
+
+def _print(args: argparse.Namespace, rep, kf, text: str | None, practice,
+           lines: list[str]) -> None:
     if text is not None and not args.output:
         print(text, end='')   # stdout is the exported file
     elif args.json:
@@ -398,7 +406,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(human(rep, args.input, kf, practice))
         if text is not None:
             print(f'exported ({args.export}): {args.output}')
-    return 0 if rep.success else 1
 
 
 if __name__ == '__main__':
