@@ -9,7 +9,9 @@ string, list -> double[]) unless ``type`` names it, e.g.
 ``'integer[]'`` for a list of integers.
 
 ``choices`` and ``length`` are documentation and descriptor text (``additional_constraints``):
-rclpy has no such checks, the node's on-set callback makes them with its own one-line reasons.
+rclpy has no such checks. ``declare_parameters`` refuses a start value outside ``choices``
+(``choice_error``); the node's on-set callback makes the checks of later writes with its own
+one-line reasons.
 """
 
 from __future__ import annotations
@@ -18,6 +20,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+#: rcl's flags (after ``--ros-args``) that take a value, the next argument.
+ROS_VALUE_FLAGS = ('-p', '--param', '-r', '--remap', '--params-file', '-e', '--enclave',
+                   '--log-level', '--log-config-file', '--log-file-name')
 #: ROS parameter types by name, as ``declare_parameters`` maps them to rclpy's.
 TYPES = ('bool', 'integer', 'double', 'string', 'bool[]', 'integer[]', 'double[]', 'string[]')
 # bool before int: True is an int too
@@ -63,6 +68,13 @@ class ParamSpec:
         """Descriptor text: the description and its unit, e.g. ``velocity limit [rad/s]``."""
         return f'{self.description} [{self.unit}]' if self.unit else self.description
 
+    def choice_error(self, value: Any) -> str | None:
+        """The one-line refusal of a value outside ``choices`` (None: allowed or no choices);
+        the same words at start and for a write at run time."""
+        if self.choices and value not in self.choices:
+            return f'{self.name} must be one of {", ".join(self.choices)}, got {value!r}'
+        return None
+
     def constraints(self) -> str:
         """What the value must be beyond its type and range, for ``additional_constraints``."""
         parts = []
@@ -103,3 +115,29 @@ def usage(prog: str, summary: str, specs: Sequence[ParamSpec]) -> str:
         lines.append(f'  {s.name} ({s.type_text}{unit}{ro}{rng}{choices}) default {s.default!r}')
         lines.append(f'      {s.description}')
     return '\n'.join(lines)
+
+
+def ros_tokens(args: Sequence[str]) -> list[tuple[str, str | None]]:
+    """(flag, its value or None) of every argument between ``--ros-args`` and ``--``."""
+    out: list[tuple[str, str | None]] = []
+    argv = list(args)
+    in_ros = False
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a == '--ros-args':
+            in_ros = True
+        elif a == '--':
+            in_ros = False
+        elif in_ros and a in ROS_VALUE_FLAGS:
+            out.append((a, argv[i + 1] if i + 1 < len(argv) else None))
+            i += 1
+        elif in_ros:
+            out.append((a, None))
+        i += 1
+    return out
+
+
+def wants_help(args: Sequence[str]) -> bool:
+    """True if ``-h`` or ``--help`` stands among the ROS arguments as a flag of its own."""
+    return any(flag in ('-h', '--help') for flag, _ in ros_tokens(args))
