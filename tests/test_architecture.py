@@ -190,7 +190,7 @@ def test_imports_inside_functions_name_the_start_up_cost_they_save():
         lines = path.read_text().splitlines()
         for line, target, inside in _imports(ast.parse(path.read_text()), m,
                                               path.name == '__init__.py'):
-            near = ' '.join(lines[max(line - 2, 0):line]).lower()
+            near = ' '.join(lines[max(line - 4, 0):line]).lower()
             if inside and 'start-up' not in near:
                 bad.append(f'{path.relative_to(SRC)}:{line} {target}')
     # third-party imports inside functions too (rclpy, scipy, matplotlib, ...)
@@ -201,7 +201,7 @@ def test_imports_inside_functions_name_the_start_up_cost_they_save():
             if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 for n in ast.walk(f):
                     if isinstance(n, (ast.Import, ast.ImportFrom)):
-                        near = ' '.join(lines[max(n.lineno - 2, 0):n.lineno]).lower()
+                        near = ' '.join(lines[max(n.lineno - 4, 0):n.lineno]).lower()
                         if 'start-up' not in near:
                             bad.append(f'{path.relative_to(SRC)}:{n.lineno}')
     assert not sorted(set(bad)), sorted(set(bad))

@@ -28,7 +28,7 @@ from rig import (
 from rosutil import executable, ros_env
 
 from fivebar_calibration.cli import outcome as co
-from fivebar_calibration.cli.calibrate import Interrupted, Interrupts
+from fivebar_calibration.cli.terminal import Interrupted, Interrupts
 from fivebar_interfaces_py.contract import names
 
 NOMINAL = {names.P_HOME_POSITION: NOMINAL_HOME, names.P_LINK_LENGTHS: NOMINAL_LENGTHS}

@@ -23,7 +23,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from fivebar_calibration.cli import calibrate as calibrate_cli
-from fivebar_calibration.cli.calibrate import Interrupts
+from fivebar_calibration.cli import once
+from fivebar_calibration.cli.terminal import Interrupts
 from fivebar_calibration.ros.node import CalibrationNode
 from fivebar_driver.control import params as drv_params
 from fivebar_driver.nodes import common as node_common
@@ -80,7 +81,7 @@ def _calibration_start(args: list[str]) -> str:
     on (``started: grid_size 7``) when it starts."""
     name = args[-1].partition(':=')[0].rpartition(':')[2]
     try:
-        calibrate_cli._init(args)
+        once.init_ros(args)
         node = CalibrationNode()
     except (StartupError, ValueError) as exc:
         rclpy.try_shutdown()

@@ -18,19 +18,24 @@ import sys
 import threading
 import time
 
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.srv import GetParameters
+from rclpy.parameter import parameter_value_to_python
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
 from fivebar_calibration.cli import outcome as co
-from fivebar_calibration.cli.calibrate import (
+from fivebar_calibration.cli.once import corrected_poses, init_ros, shutdown, spin
+from fivebar_calibration.cli.terminal import (
     INTERRUPTS,
     Interrupted,
-    ProgressBar,
-    _fail_line,
-    _init,
-    corrected_poses,
     emit,
     emit_finished,
-    shutdown,
-    spin,
+    fail_line,
 )
+from fivebar_interfaces_py.contract import conversions, names, qos
+from fivebar_interfaces_py.runtime.parameters import StartupError
 
 #: Seconds without ~/progress from a running node (it sends one at least every second) after
 #: which it counts as gone (killed, hung).
@@ -44,12 +49,6 @@ class ClientSession:
     """One ``calibrate --client`` run against the calibration node ``args.node``."""
 
     def __init__(self, node, args: argparse.Namespace) -> None:
-        from diagnostic_msgs.msg import DiagnosticStatus
-        from rcl_interfaces.srv import GetParameters
-        from std_msgs.msg import String
-        from std_srvs.srv import Trigger
-
-        from fivebar_interfaces_py.contract import names, qos
         self.node, self.args = node, args
         self.ns = node.get_namespace().rstrip('/')
         cal = args.node or names.CALIBRATION_NODE
@@ -64,7 +63,7 @@ class ClientSession:
         self.start_client = node.create_client(Trigger, f'{self.cal}/start')
         self.cancel_client = node.create_client(Trigger, f'{self.cal}/cancel')
         self.params_client = node.create_client(GetParameters, f'{self.cal}/get_parameters')
-        self.bar = ProgressBar(not args.quiet)
+        self.bar = co.ProgressBar(not args.quiet)
         self.start_future = None
         self.attached = False   # following a run started by someone else (--attach)
         self.run_id: str | None = None
@@ -73,7 +72,6 @@ class ClientSession:
 
     # -- callbacks (executor thread) --------------------------------------------------------------
     def _on_progress(self, msg) -> None:
-        from fivebar_interfaces_py.contract import conversions
         with self.cond:
             self.progress = conversions.diagnostic_values(msg)
             self.heard = time.monotonic()
@@ -104,7 +102,6 @@ class ClientSession:
         """A service call's answer, or None when none came within ``timeout`` s (or
         ``Interrupted``, if ``interruptible``: ``_wait_future``)."""
         if request is None:
-            from std_srvs.srv import Trigger
             request = Trigger.Request()
         return self._wait_future(client.call_async(request), timeout, interruptible)
 
@@ -119,7 +116,6 @@ class ClientSession:
             return time.monotonic() - self.heard
 
     def _seen_state(self) -> str | None:
-        from fivebar_interfaces_py.contract import names
         with self.cond:
             p = self.progress
         if p is None or (self.run_id is not None and p.get('run') not in (None, self.run_id)):
@@ -153,7 +149,6 @@ class ClientSession:
     def _attach(self) -> co.Outcome | None:
         """Take the run in progress (id and folder from the latched ``~/progress``); an
         Outcome when there is none to follow, else None."""
-        from fivebar_interfaces_py.contract import names
         deadline = time.monotonic() + self.args.wait
         missing = self._find(deadline)
         if missing is not None:
@@ -186,7 +181,6 @@ class ClientSession:
         missing = self._find(time.monotonic() + self.args.wait)
         if missing is not None:
             return missing
-        from std_srvs.srv import Trigger
         self.start_future = self.start_client.call_async(Trigger.Request())
         answer = self._wait_future(self.start_future, START_TIMEOUT, interruptible=True)
         if answer is None:
@@ -206,10 +200,7 @@ class ClientSession:
 
     def _learn_timeouts(self) -> None:
         """The wait after a cancel, from the node's own service and point timeouts."""
-        from rcl_interfaces.srv import GetParameters
-        from rclpy.parameter import parameter_value_to_python
 
-        from fivebar_interfaces_py.contract import names
         wanted = [names.P_CAL_SERVICE_TIMEOUT, names.P_CAL_POINT_TIMEOUT]
         if not self.params_client.service_is_ready():
             return
@@ -223,7 +214,6 @@ class ClientSession:
 
     def _follow(self) -> dict | co.Outcome:
         """Follow the run to its result; an Outcome when the node went silent or on --timeout."""
-        from fivebar_interfaces_py.contract import names
         timeout = self.args.timeout
         deadline = time.monotonic() + timeout if timeout > 0 else float('inf')
         with self.cond:
@@ -253,7 +243,6 @@ class ClientSession:
                 self.cond.wait(0.1)
 
     def _where(self) -> str:
-        from fivebar_interfaces_py.contract import names
         with self.cond:
             p = self.progress
         if not p:
@@ -262,7 +251,6 @@ class ClientSession:
                 f'{p.get(names.CAL_KEY_TOTAL)}')
 
     def _poses(self, result: dict) -> None:
-        from fivebar_interfaces_py.contract import names
         driver = result.get('driver') or f'{self.ns}/{names.DRIVER_NODE}'
         corrected_poses(self.node, f'{driver.rsplit("/", 1)[0]}/{names.CORRECTED_POSE}',
                         self.args.corrected_pose, 5.0)
@@ -281,7 +269,7 @@ class ClientSession:
             if answer is None or not answer.success:
                 return co.interrupted(None, started=False, why=why, cancelled_code=cancelled_code)
             self._take_answer(answer.message)
-        _fail_line(f'{why}: cancelling the calibration (the robot stops)')
+        fail_line(f'{why}: cancelling the calibration (the robot stops)')
         answer = self.call(self.cancel_client, CALL_TIMEOUT)
         found = co.state_from_answer(answer.message if answer else None) or self._seen_state()
         if self.run_id is None and future is not None:   # the ~/start answer is on its way
@@ -316,13 +304,11 @@ class ClientSession:
 
 def run_client(args: argparse.Namespace, ros_args: list[str]) -> int:
     """``calibrate --client``."""
-    import rclpy
 
-    from fivebar_interfaces_py.runtime.parameters import StartupError
     node = spinner = None
     try:
         try:
-            _init(ros_args, node=False)
+            init_ros(ros_args, node=False)
         except StartupError as exc:
             return emit(co.Outcome(co.EXIT_USAGE, str(exc)), args.json)
         node = rclpy.create_node('calibrate_client')

@@ -43,8 +43,23 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn, TypeVar
 
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.srv import (
+    DescribeParameters,
+    GetParameters,
+    ListParameters,
+    SetParametersAtomically,
+)
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from std_srvs.srv import Trigger
+
 from fivebar_calibration.cli import ctl_values as cv
-from fivebar_calibration.cli.cli_args import int_at_least, seconds, split_args
+from fivebar_calibration.cli.args import int_at_least, seconds, split_args
+from fivebar_interfaces_py.contract import names, naming, qos
 
 PROG = 'fivebarctl'
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NOT_FOUND, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -141,7 +156,6 @@ class Ctl:
     """This command's node and its waits: all in the main thread, spun between looks."""
 
     def __init__(self, node: Any, wait: float) -> None:
-        from rclpy.executors import SingleThreadedExecutor
         self.node, self.wait = node, wait
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(node)
@@ -167,7 +181,6 @@ class Ctl:
             self.spin()
 
     def resolve(self, name: str) -> str:
-        from fivebar_interfaces_py.contract import naming
         if name.startswith('~'):
             raise CtlError(EXIT_USAGE, f'{name}: a private name needs its node: give NODE and '
                                        'the name without ~/')
@@ -238,7 +251,6 @@ class Ctl:
 # -- call -----------------------------------------------------------------------------------------
 
 def call(ctl: Ctl, args: argparse.Namespace) -> int:
-    from std_srvs.srv import Trigger
     fqn = ctl.resolve(args.node)
     service = f'{fqn}/{args.service.removeprefix("~/").strip("/")}'
 
@@ -273,12 +285,6 @@ class Params:
     """The standard parameter services of one node."""
 
     def __init__(self, ctl: Ctl, node: str) -> None:
-        from rcl_interfaces.srv import (
-            DescribeParameters,
-            GetParameters,
-            ListParameters,
-            SetParametersAtomically,
-        )
         self.ctl = ctl
         self.fqn = fqn = ctl.resolve(node)
         listing = f'{fqn}/list_parameters'
@@ -308,7 +314,6 @@ class Params:
                                            f'{cv.close_names(name, known)}')
 
     def get(self, wanted: Sequence[str]) -> list[Any]:
-        from rclpy.parameter import parameter_value_to_python
         res = self._call(2, 'get_parameters', self._types[2].Request(names=list(wanted)))
         if len(res.values) != len(wanted):
             raise CtlError(EXIT_REFUSED, f'{self.fqn} did not give {", ".join(wanted)}')
@@ -321,7 +326,6 @@ class Params:
         return [int(d.type) for d in res.descriptors]
 
     def set(self, values: Sequence[tuple[str, int, Any]]) -> tuple[bool, str]:
-        from rclpy.parameter import Parameter
         msgs = [Parameter(n, Parameter.Type(t), v).to_parameter_msg() for n, t, v in values]
         res = self._call(3, 'set_parameters_atomically',
                          self._types[3].Request(parameters=msgs))
@@ -393,14 +397,10 @@ def _print_status(msg: Any, as_json: bool) -> None:
 
 
 def _subscribe_latched(ctl: Ctl, msg_type: type, topic: str, got: list) -> Any:
-    from fivebar_interfaces_py.contract import qos
     return qos.subscription(ctl.node, msg_type, topic, got.append, qos.LATCHED)
 
 
 def status(ctl: Ctl, args: argparse.Namespace) -> int:
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-
-    from fivebar_interfaces_py.contract import names, qos
     fqn = ctl.resolve(args.node)
     status_type = 'diagnostic_msgs/msg/DiagnosticStatus'
     own = (f'{fqn}/{names.DRIVER_STATUS[2:]}', f'{fqn}/{names.CAL_PROGRESS[2:]}')
@@ -443,7 +443,6 @@ def _message_type(type_name: str) -> type:
 
 def _qos_of(infos: Sequence[Any]) -> Any:
     """A subscription QoS that every publisher of the topic matches (as ros2 topic echo)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
     latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
     return QoSProfile(
@@ -474,7 +473,6 @@ def _print_message(msg: Any, as_json: bool, first: bool) -> None:
 
 
 def echo(ctl: Ctl, args: argparse.Namespace) -> int:
-    from fivebar_interfaces_py.contract import qos
     topic = ctl.resolve(args.topic)
     infos = ctl.until(lambda: ctl.node.get_publishers_info_by_topic(topic), ctl.wait)
     if not infos:
@@ -541,8 +539,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = parser().parse_args(own)
         except SystemExit as exc:   # -h
             return int(exc.code or 0)
-        import rclpy
-        from rclpy.signals import SignalHandlerOptions
         try:
             rclpy.init(args=[PROG, *ros_args], signal_handler_options=SignalHandlerOptions.NO)
         except Exception as exc:   # noqa: BLE001 - bad ROS arguments: one line
@@ -568,7 +564,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         if ctl is not None:
             ctl.close()
         try:
-            import rclpy
             rclpy.try_shutdown()
         except Exception:   # noqa: BLE001 - shutting down: nothing left to tell
             pass

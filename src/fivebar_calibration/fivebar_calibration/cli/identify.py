@@ -44,8 +44,9 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 import numpy as np
+import yaml
 
-from fivebar_calibration.cli.args import int_at_least, split_args
+from fivebar_calibration.cli.args import int_at_least, reader_may_stop, split_args
 from fivebar_calibration.formats import bag_read
 from fivebar_calibration.formats.sweep_csv import SweepFileError, read_sweep
 from fivebar_calibration.identification import facade, methods, param_sets
@@ -144,7 +145,6 @@ def _numbers(name: str, value, count: int) -> list[float]:
 
 def load_nominal(path: str) -> kin.FiveBarParams:
     """FiveBarParams from a parameters YAML (see the module docstring); UsageError if bad."""
-    import yaml
     try:
         with open(path, encoding='utf-8') as f:
             doc = yaml.safe_load(f)
@@ -380,7 +380,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'{PROG}: error: unexpected {type(exc).__name__}: {exc}'.splitlines()[0],
               file=sys.stderr)
         return 2
-    from fivebar_calibration.cli.cli_args import reader_may_stop
     lines = advice(rep)
     for line in lines:
         _warn(line)

@@ -31,13 +31,16 @@ import datetime as _dt
 import hashlib
 import json
 import os
+import queue
 import subprocess
 import tempfile
+import threading
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
+import numpy as np
 import yaml
 
 from fivebar_interfaces_py.contract.names import CALIBRATION_FILE_COMPLETE, CALIBRATION_FILE_END
@@ -119,7 +122,6 @@ def atomic_write(path: Path | str, data: str | bytes) -> Path:
 def remove_stale_temps(folder: Path | str, name: str, age: float = STALE_TEMP_AGE) -> int:
     """Remove atomic_write's temporary files for ``name`` (a glob) in ``folder`` older than
     ``age`` s (left by a writer killed before its rename); returns how many were removed."""
-    import time
     now = time.time()
     removed = 0
     for tmp in Path(folder).glob(f'.{name}.*.tmp'):
@@ -242,18 +244,13 @@ def write_json(path: Path, data: Mapping[str, Any]) -> Path:
 
 def to_jsonable(value: Any) -> Any:
     """numpy arrays and scalars, tuples and Paths made JSON-friendly (NaN becomes null)."""
-    np: ModuleType | None
-    try:
-        import numpy as np
-    except ImportError:  # pragma: no cover - numpy is a dependency
-        np = None
     if isinstance(value, Mapping):
         return {str(k): to_jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [to_jsonable(v) for v in value]
-    if np is not None and isinstance(value, np.ndarray):
+    if isinstance(value, np.ndarray):
         return to_jsonable(value.tolist())
-    if np is not None and isinstance(value, np.generic):
+    if isinstance(value, np.generic):
         return to_jsonable(value.item())
     if isinstance(value, float) and value != value:
         return None
@@ -296,8 +293,6 @@ class BackgroundAppender:
     by the next ``put`` or by ``close``, which waits until every row is written."""
 
     def __init__(self, append, name: str = 'fivebar-rows') -> None:
-        import queue
-        import threading
         self._append = append
         self._queue: queue.Queue = queue.Queue()
         self._error: BaseException | None = None

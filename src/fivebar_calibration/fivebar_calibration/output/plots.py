@@ -22,6 +22,8 @@ from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 from mpl_toolkits.axes_grid1 import make_axes_locatable  # noqa: E402
 
+from fivebar_calibration.identification.analysis.prediction import hull_outline
+
 MM = 1e3
 UM = 1e6
 
@@ -161,7 +163,6 @@ def predicted_accuracy(path: Path | str, xs: np.ndarray, ys: np.ndarray,
 def accuracy_map(path: Path | str, amap) -> Path:
     """The PNG of an ``identification.prediction.AccuracyMap``: absolute, and relative to the
     zero point when it has those figures, each panel titled with its region/workspace means."""
-    from fivebar_calibration.identification.analysis.prediction import hull_outline
     fig = amap.summary()
 
     def label(what: str, figs: dict) -> str:

@@ -101,8 +101,9 @@ class CalibrationNode(Node):
         self.create_service(Trigger, names.CAL_REPEATABILITY, self._on_repeatability,
                             callback_group=g)
         self.create_timer(PROGRESS_HEARTBEAT, self._heartbeat, callback_group=g)
-        # loaded now (a second or more), so that the first ~/start answers at once
-        import fivebar_calibration.identification  # noqa: F401  (its import cost now)
+        # start-up: the fit is loaded now (a second or more), so that the first ~/start
+        # answers at once
+        import fivebar_calibration.identification  # noqa: F401
         self._publish_progress(None, IDLE, 'ready')
         self.get_logger().info(
             f'ready: driver {self.driver}, interferometer {self.interferometer}; call '

@@ -275,7 +275,7 @@ class Procedure:
         self.robot.wait_at_rest(run.described.home, self._tol(), s.point_timeout,
                                 'home before zeroing', settle=self._settle_wall())
         run.result['zeroing'] = f'zero epoch {self.sensor.zero()}'
-        self.rec.diagnostics(self._sensor_status())
+        self.rec.diagnostics(_sensor_status(self.sensor))
         if s.mode != 'displacement':
             return
         check = self.sensor.sample(self._spec(max(3, s.samples_per_point // 5)),
@@ -506,21 +506,9 @@ class Procedure:
             self.robot.stop()
         if run.adopted:
             message += adoption.roll_back(self.robot, run, self.waits)
-        run.rejected_messages = self._rejected_messages()
+        run.rejected_messages = _rejected_messages(self.sensor)
         run_record.note_rejections(run, self._log)
         self._end(state, message, False)
-
-    def _rejected_messages(self) -> dict[str, int]:
-        try:
-            return self.sensor.rejected_messages()
-        except Exception:  # the counts are a bonus in a failure report
-            return {}
-
-    def _sensor_status(self) -> DiagStatus | None:
-        try:
-            return self.sensor.status()
-        except Exception:  # the recording's bonus: never a reason to fail
-            return None
 
     def _end(self, state: str, message: str, success: bool,
              plots: dict[str, str] | None = None) -> None:
@@ -549,9 +537,23 @@ class Procedure:
         self._log('info' if success else 'warn' if state == CANCELLED else 'error',
                   run.result['message'])
         self._progress(state, run.result['message'])
-        self.rec.diagnostics(self._sensor_status())
+        self.rec.diagnostics(_sensor_status(self.sensor))
         self.rec.result(result)
         self.rec.close()
+
+
+def _rejected_messages(sensor: SensorPort) -> dict[str, int]:
+    try:
+        return sensor.rejected_messages()
+    except Exception:  # the counts are a bonus in a failure report
+        return {}
+
+
+def _sensor_status(sensor: SensorPort) -> DiagStatus | None:
+    try:
+        return sensor.status()
+    except Exception:  # the recording's bonus: never a reason to fail
+        return None
 
 
 def _check_faults(robot: RobotPort, sensor: SensorPort, label: str) -> None:
@@ -674,6 +676,7 @@ def _not_following(last: tuple | None, model: FiveBarParams, q: np.ndarray,
 
 def _optimal_selector(s: cfg.Settings):
     """The identification library's pose selection (D-optimal k of the candidates)."""
+    # start-up: the fit (scipy, ~1 s) only for a plan that selects poses
     from fivebar_calibration.identification import select_poses
 
     def select(points: np.ndarray, k: int, nominal: FiveBarParams) -> np.ndarray:

@@ -52,6 +52,7 @@ def plan_identifiability(plan: SweepPlan, nominal: FiveBarParams,
                          s: cfg.Settings) -> str | None:
     """Why the plan cannot identify the chosen parameter set (too few points, degenerate
     geometry), judged on the nominal model before anything moves; None when it can."""
+    # start-up: the fit (scipy, ~1 s) is imported by the first run, not by every importer
     from fivebar_calibration.identification import assess, model_fit
     meas = report_mod.predicted_readings(plan.dq, nominal, s.mode)
     problem = model_fit.make_problem(plan.dq, meas, mode=s.mode, nominal=nominal,
@@ -132,6 +133,7 @@ def identify_sweep(run: Run, csv_path: Path, log: Log):
     s = run.settings
     t0 = time.monotonic()
     try:
+        # start-up: the fit (scipy, ~1 s) is imported by the first run that identifies
         from fivebar_calibration.identification import identify
         sweep = read_sweep(csv_path)
         rep = identify(sweep, method=s.method, param_set=s.param_set, mode=s.mode,
@@ -199,6 +201,7 @@ def predict_accuracy(run: Run, rep, sweep, log: Log) -> None:
     that cannot be made is a warning, never a failed calibration."""
     rig = run.described
     try:
+        # start-up: as the fit, imported by the first run that predicts
         from fivebar_calibration.identification.analysis import prediction
         # the region the robot swept, where corrected_pose puts it: not the nominal targets
         amap = prediction.from_report(rep, prediction.swept_points(rep.params, sweep.dq),
@@ -531,6 +534,7 @@ def write_unfinished(run: Run, node: str, log: Log) -> None:
 
 
 def write_plots(run: Run, sweep, rep) -> dict[str, str]:
+    # start-up: matplotlib (~0.5 s) is imported by the first run that plots
     from fivebar_calibration.output import plots
     mode, folder = run.settings.mode, run.folder
     dq, meas = np.asarray(sweep.dq, dtype=float), np.asarray(sweep.meas, dtype=float)

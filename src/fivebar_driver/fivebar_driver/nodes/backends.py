@@ -99,7 +99,7 @@ def _sim_sensor(read: ParameterReader) -> SensorHardware:
 
 
 def _cia402_motors(read: ParameterReader) -> MotorHardware:
-    # canopen is imported only by the nodes that run this backend
+    # start-up: canopen and python-can (~0.3 s) only for the nodes that run this backend
     from fivebar_driver.hardware.cia402 import backend as cia402
     from fivebar_driver.hardware.cia402.protocol import HOMING_METHODS
     from fivebar_driver.sim import cia402_drive as sim_cia402

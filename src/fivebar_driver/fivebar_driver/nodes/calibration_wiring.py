@@ -20,19 +20,46 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from rclpy.parameter import Parameter
 from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
 from fivebar_driver.control import calibration_record, index_slip, params
+from fivebar_driver.control.controller import Controller
 from fivebar_driver.control.lease import CalibrationLease
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.contract.names import JOINT_NAMES
 
-if TYPE_CHECKING:
-    from fivebar_driver.nodes.driver import DriverNode
+
+class DriverHost(Protocol):
+    """What the wiring uses of its driver node: the node's controller, parameter values and
+    bounds, its status and command record, and rclpy's Node calls (the node is an rclpy Node)."""
+
+    controller: Controller
+    bounds: params.GeometryBounds
+
+    def value(self, name: str) -> Any: ...
+
+    def publish_status(self) -> None: ...
+
+    def record_command(self, what: str, reason: str | None, accepted_text: str = '',
+                       next_cycle: bool = False) -> None: ...
+
+    def get_logger(self) -> Any: ...
+
+    def add_pre_set_parameters_callback(self, callback: Callable) -> None: ...
+
+    def create_service(self, srv_type: Any, name: str, callback: Callable) -> Any: ...
+
+    def create_timer(self, period: float, callback: Callable) -> Timer: ...
+
+    def destroy_timer(self, timer: Timer) -> bool: ...
+
+    def set_parameters(self, parameter_list: list[Parameter]) -> Any: ...
+
+    def set_parameters_atomically(self, parameter_list: list[Parameter]) -> Any: ...
 
 #: s between checks of a pending lease (the status counts down in whole seconds).
 LEASE_POLL = 0.05
@@ -55,7 +82,7 @@ class CalibrationWiring:
     """Identity, record and lease of one driver node (created by the node, after its
     controller, before its own on-set / post-set callbacks are added)."""
 
-    def __init__(self, node: DriverNode, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, node: DriverHost, clock: Callable[[], float] = time.monotonic):
         self.node = node
         self.clock = clock
         self.lease = CalibrationLease()

@@ -28,7 +28,7 @@ def _special() -> Any:
     only numpy, and a calibration node imports them at start. Its distribution functions rather
     than scipy.stats' (which calls them): the same quantiles, without the 0.4-0.7 s of CPU
     that importing scipy.stats costs every process that identifies."""
-    from scipy import special
+    from scipy import special  # start-up: see above
     return special
 
 
