@@ -189,4 +189,4 @@ def run_procedure(rig: SimRig, settings, node: str) -> tuple:
     run = Run(settings, persist.utc_stamp(), persist.iso_now())
     Procedure(rig, run, node=node, progress=lambda *a: None,
               log=lambda level, text: None).run_all()
-    return run, run.result['_final']
+    return run, run.outcome

@@ -37,7 +37,7 @@ def calibrated(tmp_path_factory):
     rig = FakeRig()
     run = Run(s, persist.utc_stamp(), persist.iso_now())
     Procedure(rig, run, node='/fivebar_calibration').run_all()
-    assert run.result['_final']['success'], run.result['_final']['message']
+    assert run.outcome['success'], run.outcome['message']
     return rig, run
 
 
@@ -70,7 +70,7 @@ def test_the_recorded_region_is_the_box_the_robot_swept_and_its_poses_read_insid
 
 def test_the_predicted_accuracy_map_is_in_the_calibrated_frame(calibrated):
     rig, run = calibrated
-    amap = run.result['_accuracy_map']
+    amap = run.accuracy_map
     truly_swept = kinematics.forward(PAPER_EXPERIMENT.home + run.planned.dq,
                                      PAPER_EXPERIMENT).values
     # the region the figures average over: the swept points, not the nominal targets

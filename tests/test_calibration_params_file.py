@@ -60,8 +60,8 @@ def test_every_truncation_is_the_whole_calibration_manual_or_nominal():
             assert values == full, cut     # the id certifies all of it
             seen.add('whole')
         elif cal_id == names.CALIBRATION_MANUAL:
-            assert {n: values[n] for n in params.RECORD if n != names.P_CALIBRATION_ID} == \
-                {n: calibration_record.MANUAL[n] for n in params.RECORD
+            assert {n: values[n] for n in names.RECORD_PARAMS if n != names.P_CALIBRATION_ID} == \
+                {n: calibration_record.MANUAL[n] for n in names.RECORD_PARAMS
                  if n != names.P_CALIBRATION_ID}, cut
             seen.add('manual')
         else:

@@ -180,7 +180,7 @@ def test_the_node_names_home_plus_lengths_for_a_home_fit_on_the_paper_experiment
                      output_dir=str(tmp_path), plots=False, settle_time=0.0, param_set='home')
     run = Run(s, persist.utc_stamp(), persist.iso_now())
     Procedure(rig, run, node='/fivebar_calibration').run_all()
-    result = run.result['_final']
+    result = run.outcome
     assert result['state'] == DONE, result['message']
     warn = [w for w in result['warnings'] if w.startswith('model inadequate')]
     assert len(warn) == 1 and warn[0].endswith('try -p param_set:=home+lengths')

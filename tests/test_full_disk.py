@@ -41,7 +41,7 @@ def run_with_full_disk(tmp_path, monkeypatch, full) -> tuple[Run, dict, FakeRig]
     run = Run(s, persist.utc_stamp(), persist.iso_now())
     rig = FakeRig()
     Procedure(rig, run, node='/fivebar_calibration', progress=progress).run_all()
-    return run, run.result['_final'], rig
+    return run, run.outcome, rig
 
 
 def listed(result: dict) -> dict[str, Path]:

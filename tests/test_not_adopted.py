@@ -19,7 +19,7 @@ def calibrate(out, **kw):
                      plots=False, settle_time=0.0, **kw)
     run = Run(s, persist.utc_stamp(), persist.iso_now())
     Procedure(FakeRig(), run, node='/fivebar_calibration').run_all()
-    result = run.result['_final']
+    result = run.outcome
     assert result['success'], result['message']
     return run, result
 

@@ -32,7 +32,7 @@ def calibrate(tmp_path, rig: FakeRig, **kw) -> tuple[Run, dict]:
     base.update(kw)
     run = Run(cfg.Settings(**base), persist.utc_stamp(), persist.iso_now())
     Procedure(rig, run, node='/fivebar_calibration').run_all()
-    result = run.result['_final']
+    result = run.outcome
     assert result['state'] == DONE, result['message']
     return run, result
 

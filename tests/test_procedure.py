@@ -54,7 +54,7 @@ def calibrate(rig: FakeRig, s: cfg.Settings, on_state: dict | None = None, recor
     proc = Procedure(rig, run, node='/fivebar_calibration', progress=progress,
                      log=lambda level, text: logs.append((level, text)), recorder=recorder)
     proc.run_all()
-    result = run.result['_final']
+    result = run.outcome
     assert result['message'], 'a run never ends with an empty summary'
     assert rig.opened >= 1 and rig.closed == 1
     return run, result, seen

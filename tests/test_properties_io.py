@@ -154,7 +154,7 @@ VALUE = st.one_of(NUMBER, st.none(), st.text(max_size=5), st.lists(NUMBER, max_s
                   st.tuples(st.floats(0.5, 1.0), st.floats(2.2, 2.6)),
                   st.tuples(st.floats(0.02, 0.03), st.floats(0.065, 0.075),
                             st.floats(0.095, 0.105)))
-GEOMETRY_NAME = st.sampled_from([*params.GEOMETRY, names.P_JOINT_LOWER, names.P_JOINT_UPPER,
+GEOMETRY_NAME = st.sampled_from([*names.GEOMETRY_PARAMS, names.P_JOINT_LOWER, names.P_JOINT_UPPER,
                                  names.P_TIME_SCALE, 'unknown'])
 
 
@@ -172,9 +172,9 @@ def test_a_driver_write_is_accepted_only_when_whole_and_within_bounds(changes, b
     _reason_ok(reason)
     if reason is not None:
         return
-    geometry = [n for n in changes if n in params.GEOMETRY]
+    geometry = [n for n in changes if n in names.GEOMETRY_PARAMS]
     assert not (geometry and busy)
-    merged = {n: changes.get(n, CURRENT[n]) for n in params.GEOMETRY}
+    merged = {n: changes.get(n, CURRENT[n]) for n in names.GEOMETRY_PARAMS}
     home = np.asarray(merged[names.P_HOME_POSITION], dtype=float)
     lengths = np.asarray(merged[names.P_LINK_LENGTHS], dtype=float)
     ext = np.asarray(merged[names.P_LINK_LENGTHS_EXTENDED], dtype=float)
@@ -227,7 +227,7 @@ def test_any_parsed_calibration_file_is_adopted_whole_or_refused(data):
         assert '\n' not in str(exc)
         return
     values = {**CURRENT, **found}
-    assert params.check_geometry({n: values[n] for n in params.GEOMETRY}, B) is None
+    assert params.check_geometry({n: values[n] for n in names.GEOMETRY_PARAMS}, B) is None
 
 
 @SETTINGS

@@ -43,7 +43,7 @@ def repeat(rig: FakeRig, s: cfg.Settings, on_homing: dict | None = None):
             if action:
                 action(r)
     Repeatability(rig, run, node='/fivebar_calibration', progress=progress).run_all()
-    return run, run.result['_final'], seen
+    return run, run.outcome, seen
 
 
 def truth_positions(rig: FakeRig) -> np.ndarray:

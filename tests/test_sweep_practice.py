@@ -97,7 +97,7 @@ def calibrate(rig: FakeRig, s: cfg.Settings):
         if '(measurement' in message:
             measured.append(message)
     Procedure(rig, run, node='/fivebar_calibration', progress=progress).run_all()
-    return run, run.result['_final'], measured
+    return run, run.outcome, measured
 
 
 def csv_of(run: Run):
@@ -358,7 +358,7 @@ def practice_bag(tmp_path_factory):
     run = Run(settings(tmp, approach='bidirectional', passes=2, drift_correction=True,
                        record_bag=True), persist.utc_stamp(), persist.iso_now())
     Procedure(rig, run, node='/fivebar_calibration', recorder=BagRecorder()).run_all()
-    result = run.result['_final']
+    result = run.outcome
     assert result['state'] == DONE, result['message']
     return run, result
 

@@ -66,7 +66,7 @@ class RobotInfo:
     index_per_revolution: int = 64       # index pulses per revolution of the encoders
     index_margin: float = 0.0            # the driver's index_margin (rad)
     # the driver's calibration record before the run (only the parameters it has:
-    # rules.RECORD_PARAMS); its calibration_lease there means it can lease an adoption
+    # rules.RECORD_AND_LEASE); its calibration_lease there means it can lease an adoption
     record: dict = field(default_factory=dict)
 
     @property

@@ -22,17 +22,14 @@ from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics
 from fivebar_interfaces_py.model.kinematics import FiveBarParams
 
-GEOMETRY_NAMES = (names.P_HOME_POSITION, names.P_LINK_LENGTHS, names.P_LINK_LENGTHS_EXTENDED)
 #: The driver parameters a run reads before it moves.
-DRIVER_PARAMS = (*GEOMETRY_NAMES, names.P_NOMINAL_HOME, names.P_NOMINAL_LENGTHS,
+DRIVER_PARAMS = (*names.GEOMETRY_PARAMS, names.P_NOMINAL_HOME, names.P_NOMINAL_LENGTHS,
                  names.P_JOINT_LOWER, names.P_JOINT_UPPER, names.P_SINGULARITY_MARGIN,
                  names.P_COUNTS_PER_REV, names.P_TIME_SCALE, names.P_MAX_VELOCITY,
                  names.P_MAX_ACCELERATION, names.P_PUBLISH_RATE, names.P_INDEX_PER_REV,
                  names.P_INDEX_MARGIN, names.P_ROBOT_ID)
 #: The driver's calibration record (docs/CONTRACT.md): written with the geometry on adoption.
-RECORD_PARAMS = (names.P_CALIBRATION_ID, names.P_CALIBRATION_DATE,
-                 names.P_CALIBRATION_ROBOT_ID, names.P_CALIBRATION_SWITCH_TO_INDEX,
-                 names.P_CALIBRATED_REGION, names.P_CALIBRATION_LEASE)
+RECORD_AND_LEASE = (*names.RECORD_PARAMS, names.P_CALIBRATION_LEASE)
 #: The sensor parameters a run reads before it moves.
 SENSOR_PARAMS = (names.P_MODE, names.P_RATE)
 #: The driver's geometry parameters and the ~/status keys that show them.
@@ -63,7 +60,7 @@ def robot_info(driver: str, d: Mapping[str, Any]) -> RobotInfo:
         robot_id=str(d.get(names.P_ROBOT_ID, '')),
         index_per_revolution=int(d.get(names.P_INDEX_PER_REV, 64)),
         index_margin=float(d.get(names.P_INDEX_MARGIN, 0.0)),
-        record={n: d[n] for n in RECORD_PARAMS if n in d})
+        record={n: d[n] for n in RECORD_AND_LEASE if n in d})
 
 
 def sensor_info(sensor: str, i: Mapping[str, Any], noise_sigma: list[float] | None) -> SensorInfo:
@@ -101,7 +98,7 @@ def status_geometry(values: Mapping[str, str]) -> dict[str, list[float]] | None:
 
 def geometry(values: Mapping[str, Any]) -> dict[str, list[float]]:
     """The three geometry parameters of ``values`` as lists of floats ([] when absent)."""
-    return {n: [float(v) for v in values.get(n, [])] for n in GEOMETRY_NAMES}
+    return {n: [float(v) for v in values.get(n, [])] for n in names.GEOMETRY_PARAMS}
 
 
 def sensor_fault(error: bool, values: Mapping[str, str], epoch: str | None,

@@ -208,7 +208,7 @@ class CalibrationNode(Node):
                 self._last_run, self._run = run, None
                 self._cond.notify_all()
             self._publish_progress(run, run.state, run.result.get('message', run.state))
-            self._pub_result.publish(String(data=json.dumps(run.result.get('_final', {}))))
+            self._pub_result.publish(String(data=json.dumps(run.outcome or {})))
 
     def _on_prepared(self, run: Run) -> None:
         future = self._prepared
@@ -341,7 +341,7 @@ class CalibrationNode(Node):
 
     def last_result(self) -> dict | None:
         run = self._last_run
-        return None if run is None else run.result.get('_final')
+        return None if run is None else run.outcome
 
     def destroy_node(self) -> None:
         run = self._run

@@ -16,7 +16,6 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.srv import SetParametersAtomically
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -26,6 +25,7 @@ from fivebar_calibration.ros.link import GRAPH_CHECK_PERIOD, RosLink
 from fivebar_calibration.states import RefusedError, RunError
 from fivebar_interfaces_py.contract import conversions, names, qos
 from fivebar_interfaces_py.contract.naming import resolve
+from fivebar_interfaces_py.runtime.parameters import typed_parameter
 
 #: Wall time (s) the stop request of a failed run waits for the answer of a driver whose
 #: joint_states have gone silent (killed: no answer will come).
@@ -84,7 +84,7 @@ class RosRobot:
         link = self.link
         link.wait_for_clients(link.driver_clients, waits)
         self._check_free()   # first of all; again after the slow part
-        d = link.get_params(link.dget, (*rules.DRIVER_PARAMS, *rules.RECORD_PARAMS),
+        d = link.get_params(link.dget, (*rules.DRIVER_PARAMS, *rules.RECORD_AND_LEASE),
                             f'the driver {link.driver}')
         if names.P_HOME_POSITION not in d or names.P_LINK_LENGTHS not in d:
             raise RefusedError(f'the driver {link.driver} has no {names.P_HOME_POSITION} / '
@@ -269,7 +269,7 @@ class RosRobot:
 
     def set_geometry(self, values: dict[str, Any]) -> str | None:
         link = self.link
-        msgs = [_parameter(n, v).to_parameter_msg() for n, v in values.items()]
+        msgs = [typed_parameter(n, v).to_parameter_msg() for n, v in values.items()]
         # not cancellable: a write once sent must be answered, so that the outcome is known
         res = link.call(link.dset, SetParametersAtomically.Request(parameters=msgs),
                         link.waits.service, f'the parameter service of {link.driver}',
@@ -300,11 +300,3 @@ def _handled(status: tuple | None) -> int:
     """The commands the driver's ``~/status`` has counted, accepted or refused."""
     return _count(status, names.DRIVER_KEY_ACCEPTED) + _count(status, names.DRIVER_KEY_REFUSED)
 
-
-def _parameter(name: str, value: Any) -> Parameter:
-    """A driver parameter of the adoption set, typed as the driver declares it."""
-    if isinstance(value, str):
-        return Parameter(name, Parameter.Type.STRING, value)
-    if isinstance(value, (int, float)):
-        return Parameter(name, Parameter.Type.DOUBLE, float(value))
-    return Parameter(name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in value])

@@ -333,7 +333,7 @@ class Procedure:
         run.timing['sweep_s'] = time.monotonic() - t0
         run.timing['sweep_recording_s'] = self.rec.seconds - recording0
         std = np.array([r[1].std for r in rows]).reshape(-1, 2)
-        run.result['_rows_std'] = np.sqrt(np.mean(std ** 2, axis=0)).tolist() if rows else None
+        run.rows_std = np.sqrt(np.mean(std ** 2, axis=0)).tolist() if rows else None
         return rows, csv_path
 
     def _approach_home(self) -> None:
@@ -533,7 +533,7 @@ class Procedure:
                     self._log('warn', f'report not written: {exc.strerror or exc}')
                     run_record.unlist_reports(run)   # the record lists only files written
                     result = run_record.result_dict(run, success, self.node)
-        run.result['_final'] = result
+        run.outcome = result
         self._log('info' if success else 'warn' if state == CANCELLED else 'error',
                   run.result['message'])
         self._progress(state, run.result['message'])

@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -63,6 +63,12 @@ class Run:
     rejected_messages: dict = field(default_factory=dict)
     last_reading: tuple | None = None   # (increments rad, reading m) of the last point
     result: dict = field(default_factory=dict)
+    # what the run keeps beside its JSON-ready result (never written as such)
+    outcome: dict | None = None          # the final record (~/result, report.json)
+    accuracy_map: Any = None             # prediction.AccuracyMap of the predicted accuracy PNG
+    rows_std: list | None = None         # RMS sample std of the sweep's readings (m, per axis)
+    reading_stds: list = field(default_factory=list)   # repeatability: each reading's std (m)
+    reading_counts: list = field(default_factory=list)  # and its sample count
 
     # the run's rig, plan and folders once preparing found them (every stage after it)
     @property

@@ -216,7 +216,7 @@ def predict_accuracy(run: Run, rep, sweep, log: Log) -> None:
         run.result['predicted_accuracy'] = {
             **amap.summary(), 'model_adequate': adequate,
             'caveat': report_mod.prediction_caveat(adequate)}
-        run.result['_accuracy_map'] = amap
+        run.accuracy_map = amap
 
 
 # -- verification --------------------------------------------------------------------------------
@@ -359,7 +359,7 @@ def bare_final(run: Run, message: str) -> None:
     """A failed final state and the least of a result, when even ending the run failed."""
     run.state = FAILED
     run.result['message'] = message
-    run.result['_final'] = {'success': False, 'state': FAILED, 'run': run.stamp,
+    run.outcome = {'success': False, 'state': FAILED, 'run': run.stamp,
                             'message': message, 'adopted': run.adopted,
                             'rolled_back': run.rolled_back,
                             'cancel_requested': run.cancel.is_set(),
@@ -554,8 +554,8 @@ def write_plots(run: Run, sweep, rep) -> dict[str, str]:
     if history is not None and len(history):
         plots.convergence(folder / 'convergence.png', history)
         out['Iterative method convergence'] = 'convergence.png'
-    if run.result.get('_accuracy_map') is not None:
-        plots.accuracy_map(folder / 'predicted_accuracy.png', run.result['_accuracy_map'])
+    if run.accuracy_map is not None:
+        plots.accuracy_map(folder / 'predicted_accuracy.png', run.accuracy_map)
         out['Predicted accuracy over the workspace'] = 'predicted_accuracy.png'
     return out
 
@@ -571,7 +571,7 @@ def provenance(run: Run) -> dict[str, Any]:
             'settings': settings, 'method': s.method, 'param_set': s.param_set,
             'points': run.planned.size,
             'noise_sigma_reported': rig.noise_sigma,
-            'noise_sigma_estimate': run.result.get('_rows_std')}
+            'noise_sigma_estimate': run.rows_std}
 
 
 def result_dict(run: Run, success: bool, node: str) -> dict[str, Any]:
@@ -593,6 +593,5 @@ def result_dict(run: Run, success: bool, node: str) -> dict[str, Any]:
     if rig is not None:
         out['nominal'] = {'home_position': _floats(rig.nominal.home),
                           'link_lengths': _floats(rig.nominal.link_lengths)}
-    out.update({k: v for k, v in run.result.items() if not k.startswith('_') and
-                k != 'message'})
+    out.update({k: v for k, v in run.result.items() if k != 'message'})
     return persist.to_jsonable(out)

@@ -289,8 +289,8 @@ class Repeatability:
             self.sensor.check_faults(f'home after {label}')
             self.readings.append(reading.mean.copy())
             run.point_times.append(time.monotonic() - t0)
-            run.result.setdefault('_std', []).append(reading.std.tolist())
-            run.result.setdefault('_n', []).append(reading.n)
+            run.reading_stds.append(reading.std.tolist())
+            run.reading_counts.append(reading.n)
             run.count_point()
 
     def _figures(self) -> dict[str, Any]:
@@ -299,8 +299,8 @@ class Repeatability:
                       np.array(self.switch[:len(self.readings)]).reshape(-1, 2), rig.model,
                       rig.index_period, run.settings.repeat_tolerance)
         if self.readings:
-            rep['noise_floor_m'] = sampling.noise_floor(np.array(run.result['_std']),
-                                                        np.array(run.result['_n']))
+            rep['noise_floor_m'] = sampling.noise_floor(np.array(run.reading_stds),
+                                                        np.array(run.reading_counts))
         run.result['repeatability'] = rep
         return rep
 
@@ -326,7 +326,7 @@ class Repeatability:
             except OSError as exc:
                 self._log('warn', f'report not written: {exc.strerror or exc}')
         run.state = state
-        run.result['_final'] = result
+        run.outcome = result
         self._log('info' if state == DONE else 'warn' if state == CANCELLED else 'error',
                   message)
         self._progress(state, message)

@@ -1,6 +1,6 @@
 """The calibration a driver runs on: identity, record, lease request and status keys (no rclpy).
 
-The calibration node writes the geometry together with its record (``params.RECORD``: id, date,
+The calibration node writes the geometry together with its record (``RECORD_PARAMS``: id, date,
 robot, switch-to-index d0, calibrated region) and, to adopt on trial, ``calibration_lease`` in
 one atomic set. A person's geometry write carries none of it: ``manual_additions`` adds what
 makes it honest (``calibration_id`` 'manual', the records that no longer describe the geometry
@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fivebar_driver.control import params
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics
 
@@ -36,7 +35,7 @@ NO_RECORD = {**MANUAL, names.P_CALIBRATION_ID: ''}
 
 
 def changes_geometry(changes: Mapping[str, Any]) -> bool:
-    return any(n in changes for n in params.GEOMETRY)
+    return any(n in changes for n in names.GEOMETRY_PARAMS)
 
 
 def manual_additions(changes: Mapping[str, Any]) -> dict[str, Any]:
@@ -72,7 +71,7 @@ def start_additions(start: Mapping[str, Any], nominal: Mapping[str, Any]) -> dic
 
 def not_nominal(values: Mapping[str, Any], nominal: Mapping[str, Any]) -> list[str]:
     """The geometry parameters of ``values`` that differ from ``nominal``."""
-    return [n for n in params.GEOMETRY if n in values and not np.array_equal(
+    return [n for n in names.GEOMETRY_PARAMS if n in values and not np.array_equal(
         np.asarray(values[n], dtype=float), np.asarray(nominal[n], dtype=float))]
 
 

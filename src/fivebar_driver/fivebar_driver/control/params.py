@@ -15,7 +15,7 @@ The calibration file (``calibration_file``) is a parameters YAML in ``--params-f
         home_position: [0.7, 2.44]           # rad
         link_lengths: [0.02497, 0.07003, 0.09997]   # m (e, l1, l2)
         link_lengths_extended: []            # m (e, l11, l12, l21, l22), optional
-        calibration_id: ...                  # optional record (RECORD): id, date, robot,
+        calibration_id: ...                  # optional record (RECORD_PARAMS): id, date, robot,
         calibration_robot_id: robot1         #   switch-to-index d0 (rad), calibrated_region (m)
 
 A file whose ``calibration_robot_id`` names another robot than the driver's non-empty
@@ -47,14 +47,10 @@ __all__ = ['ParamSpec', 'usage']   # re-exported: the nodes' -h
 # the designed geometry is kinematics.NOMINAL: these are its values as parameters hold them
 _HOME = tuple(kinematics.NOMINAL.home.tolist())
 _LENGTHS = tuple(kinematics.NOMINAL.link_lengths.tolist())
-GEOMETRY = (names.P_HOME_POSITION, names.P_LINK_LENGTHS, names.P_LINK_LENGTHS_EXTENDED)
-#: The calibration record written with the geometry (and held by a calibration file).
-RECORD = (names.P_CALIBRATION_ID, names.P_CALIBRATION_DATE, names.P_CALIBRATION_ROBOT_ID,
-          names.P_CALIBRATION_SWITCH_TO_INDEX, names.P_CALIBRATED_REGION)
 #: What a leased set holds: every one of them is put back when the lease expires.
-LEASED = (*GEOMETRY, *RECORD, names.P_CALIBRATION_LEASE)
+LEASED = (*names.GEOMETRY_PARAMS, *names.RECORD_PARAMS, names.P_CALIBRATION_LEASE)
 #: Writes that move the believed joint angles: refused while moving or homing.
-BELIEF = (*GEOMETRY, names.P_CALIBRATION_SWITCH_TO_INDEX)
+BELIEF = (*names.GEOMETRY_PARAMS, names.P_CALIBRATION_SWITCH_TO_INDEX)
 #: Index period of the default encoder (64 index pulses per revolution), rad.
 DEFAULT_INDEX_PERIOD = 2.0 * math.pi / 64
 #: Longest accepted lease, s (a day: longer is no lease but a forgotten adoption).
@@ -338,15 +334,16 @@ def check_driver_write(changes: Mapping[str, Any], current: Mapping[str, Any],
     says why geometry (or the switch record) cannot change now (moving, homing), if so.
     """
     # the geometry a set writes (the record a geometry write clears goes without saying)
-    belief = [n for n in changes if n in GEOMETRY] or [n for n in changes if n in BELIEF]
+    belief = [n for n in changes if n in names.GEOMETRY_PARAMS] or \
+        [n for n in changes if n in BELIEF]
     if belief and busy:
         return f'cannot change {", ".join(belief)} now: {busy}'
     reason = check_calibration_write(changes, robot_id, index_period)
     if reason:
         return reason
-    geometry = [n for n in changes if n in GEOMETRY]
+    geometry = [n for n in changes if n in names.GEOMETRY_PARAMS]
     if geometry:
-        merged = {n: changes.get(n, current[n]) for n in GEOMETRY}
+        merged = {n: changes.get(n, current[n]) for n in names.GEOMETRY_PARAMS}
         reason = check_geometry(merged, bounds, joint_counts_angle)
         if reason:
             return reason
@@ -456,7 +453,7 @@ def _record_values(found: Mapping[str, Any], robot_id: str, index_period: float
                    ) -> dict[str, Any]:
     """The record keys of a file, checked (a YAML timestamp is taken as its ISO text)."""
     record = {}
-    for n in RECORD:
+    for n in names.RECORD_PARAMS:
         if n in found:
             v = found[n]
             record[n] = v.isoformat() if isinstance(v, (datetime.date, datetime.datetime)) else v
@@ -483,18 +480,20 @@ def parse_calibration(data: Any, sections: Sequence[str],
             params = section.get('ros__parameters') if isinstance(section, dict) else None
             if not isinstance(params, dict):
                 raise CalibrationFileError(f'section {key!r} has no ros__parameters mapping')
-            found.update({k: v for k, v in params.items() if k in GEOMETRY or k in RECORD})
+            found.update({k: v for k, v in params.items()
+                          if k in names.GEOMETRY_PARAMS or k in names.RECORD_PARAMS})
     if not matched:
         raise CalibrationFileError(
             f'no section for this node ({" or ".join(sorted(set(sections[1:3])))} or /**)')
-    if not any(n in found for n in GEOMETRY):
-        raise CalibrationFileError(f'no {", ".join(GEOMETRY)} in ros__parameters')
+    if not any(n in found for n in names.GEOMETRY_PARAMS):
+        raise CalibrationFileError(f'no {", ".join(names.GEOMETRY_PARAMS)} in ros__parameters')
     record = _record_values(found, robot_id, index_period)
-    values = {n: found.get(n, current[n]) for n in GEOMETRY}
+    values = {n: found.get(n, current[n]) for n in names.GEOMETRY_PARAMS}
     reason = check_geometry(values, bounds)
     if reason:
         raise CalibrationFileError(reason)
-    return {**{n: [float(x) for x in found[n]] for n in GEOMETRY if n in found}, **record}
+    geometry = {n: [float(x) for x in found[n]] for n in names.GEOMETRY_PARAMS if n in found}
+    return {**geometry, **record}
 
 
 def load_calibration_file(path: str, sections: Sequence[str], bounds: GeometryBounds,

@@ -31,6 +31,7 @@ from fivebar_driver.control.controller import Controller
 from fivebar_driver.control.lease import CalibrationLease
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.contract.names import JOINT_NAMES
+from fivebar_interfaces_py.runtime.parameters import typed_parameter
 
 
 class DriverHost(Protocol):
@@ -65,17 +66,8 @@ class DriverHost(Protocol):
 LEASE_POLL = 0.05
 
 
-def parameter(name: str, value: Any) -> Parameter:
-    """A Parameter of the driver's own types: string, double or double[] (may be empty)."""
-    if isinstance(value, str):
-        return Parameter(name, Parameter.Type.STRING, value)
-    if isinstance(value, (list, tuple)):
-        return Parameter(name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in value])
-    return Parameter(name, Parameter.Type.DOUBLE, float(value))
-
-
 def parameters(values: dict[str, Any]) -> list[Parameter]:
-    return [parameter(n, v) for n, v in values.items()]
+    return [typed_parameter(n, v) for n, v in values.items()]
 
 
 class CalibrationWiring:
@@ -211,7 +203,7 @@ class CalibrationWiring:
             # permanent now: the parameter says so (0 = permanent), as after any unleased write
             self.reverting = True
             try:
-                self.node.set_parameters([parameter(names.P_CALIBRATION_LEASE, 0.0)])
+                self.node.set_parameters([typed_parameter(names.P_CALIBRATION_LEASE, 0.0)])
             finally:
                 self.reverting = False
             self.node.get_logger().info(response.message)

@@ -112,7 +112,7 @@ class DriverNode(Node):
                    names.P_LINK_LENGTHS: self.bounds.nominal_lengths,
                    names.P_LINK_LENGTHS_EXTENDED: [], **calibration_record.NO_RECORD}
         reason = params.check_geometry(self._geometry_values(), self.bounds) or \
-            params.check_calibration_write({n: self.value(n) for n in params.RECORD},
+            params.check_calibration_write({n: self.value(n) for n in names.RECORD_PARAMS},
                                            self.value(names.P_ROBOT_ID), self.index_period)
         if reason:
             # values given at start are checked as strictly as later writes
@@ -237,7 +237,7 @@ class DriverNode(Node):
 
     # -- parameters ------------------------------------------------------------------------
     def _geometry_values(self) -> dict:
-        return {n: self.value(n) for n in params.GEOMETRY}
+        return {n: self.value(n) for n in names.GEOMETRY_PARAMS}
 
     def _set_values(self, values: dict) -> None:
         self.set_parameters_atomically(calibration_wiring.parameters(values))
@@ -259,7 +259,7 @@ class DriverNode(Node):
 
     def _manual_start(self, nominal: dict) -> None:
         """A geometry given at start without a calibration_id is 'manual', as at run time."""
-        start = {n: self.value(n) for n in (*params.GEOMETRY, names.P_CALIBRATION_ID)}
+        start = {n: self.value(n) for n in (*names.GEOMETRY_PARAMS, names.P_CALIBRATION_ID)}
         extra = calibration_record.start_additions(start, nominal)
         if extra:
             given = ', '.join(calibration_record.not_nominal(start, nominal))
@@ -294,7 +294,7 @@ class DriverNode(Node):
         changes = {p.name: p.value for p in parameters}
         state = self.controller.state
         busy = self.controller.busy_reason() if state in (HOMING, MOVING) else None
-        current = {n: self.value(n) for n in (*params.GEOMETRY, names.P_JOINT_LOWER,
+        current = {n: self.value(n) for n in (*names.GEOMETRY_PARAMS, names.P_JOINT_LOWER,
                                                names.P_JOINT_UPPER)}
         c = self.controller
         reason = params.check_driver_write(changes, current, self.bounds, busy,
@@ -314,11 +314,12 @@ class DriverNode(Node):
     def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:
         """Post-set: adopt what was accepted, all at once."""
         changed = {p.name for p in parameters}
-        if changed & set(params.GEOMETRY):
+        if changed & set(names.GEOMETRY_PARAMS):
             self.controller.model = self._model()
             g = self._geometry_values()
             self.get_logger().info(
-                'adopted ' + ', '.join(f'{n} = {g[n]}' for n in params.GEOMETRY if n in changed))
+                'adopted ' + ', '.join(f'{n} = {g[n]}' for n in names.GEOMETRY_PARAMS
+                                       if n in changed))
         if changed & set(LIMIT_PARAMS):
             self.controller.limits = self._limits()
         self.calibration.after_set(parameters)

@@ -83,6 +83,11 @@ P_CALIBRATION_ROBOT_ID = 'calibration_robot_id'  # string: the robot the calibra
 P_CALIBRATION_SWITCH_TO_INDEX = 'calibration_switch_to_index'  # double[0 or 2], rad (d0)
 P_CALIBRATED_REGION = 'calibrated_region'  # double[0 or 4], m: x_min, x_max, y_min, y_max
 P_CALIBRATION_LEASE = 'calibration_lease'  # double, s: > 0 in a geometry set = leased adoption
+#: The driver's geometry parameters: what a calibration adopts.
+GEOMETRY_PARAMS = (P_HOME_POSITION, P_LINK_LENGTHS, P_LINK_LENGTHS_EXTENDED)
+#: The calibration record written with the geometry (and held by a calibration file).
+RECORD_PARAMS = (P_CALIBRATION_ID, P_CALIBRATION_DATE, P_CALIBRATION_ROBOT_ID,
+                 P_CALIBRATION_SWITCH_TO_INDEX, P_CALIBRATED_REGION)
 SLIP_CORRECT = 'correct'                 # shift the believed home by the whole periods
 SLIP_REFUSE = 'refuse'                   # fail the homing; no motion until a clean homing
 SLIP_POLICIES = (SLIP_CORRECT, SLIP_REFUSE)

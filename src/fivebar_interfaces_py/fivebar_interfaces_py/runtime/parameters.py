@@ -365,3 +365,13 @@ def start_ros(prog: str, args: Sequence[str], specs: Sequence[ParamSpec] | None)
     except (_rclpy.RCLError, _rclpy.UnknownROSArgsError, _rclpy.RCLInvalidROSArgsError,
             ValueError) as exc:
         raise StartupError(f'cannot start ROS: {_rcl_text(exc)}') from None
+
+
+def typed_parameter(name: str, value: Any) -> Parameter:
+    """A parameter of the geometry and record types the driver declares: a string, a double,
+    or a double array (which may be empty)."""
+    if isinstance(value, str):
+        return Parameter(name, Parameter.Type.STRING, value)
+    if isinstance(value, (int, float)):
+        return Parameter(name, Parameter.Type.DOUBLE, float(value))
+    return Parameter(name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in value])
