@@ -17,6 +17,9 @@ test runs fails here:
 * ``Ros2``: needs the ``ros2`` command line or launch, which are not on PyPI and so not here:
   the names it uses (launch arguments, services and their type, topics, nodes, parameters,
   executables) are checked against the contract;
+* ``Ctl``: ``fivebarctl``, which talks to a running rig: its arguments parse through
+  fivebarctl's own parser and the names it uses are the contract's (the commands themselves
+  run against a rig in tests/test_fivebarctl.py);
 * ``Hardware``: needs hardware this machine lacks (a CAN bus);
 * ``Bench``: a measurement of minutes, run by hand: the script exists and takes the flags.
 
@@ -104,6 +107,11 @@ class Ros2:
 
 
 @dataclass(frozen=True)
+class Ctl:
+    """``fivebarctl``: parses as it parses, names checked (run: tests/test_fivebarctl.py)."""
+
+
+@dataclass(frozen=True)
 class Hardware:
     """Needs hardware this machine has not."""
 
@@ -152,6 +160,10 @@ DOCUMENTED: dict[str, object] = {
     'calibrate --client': ByTest(
         'tests/test_interrupts_cli.py::test_sigterm_of_calibrate_client_mid_run_is_handled_like_ctrl_c',
         ('Client(', ('tests/rig.py', "'--client'"))),
+    'calibrate --client --attach': ByTest(
+        'tests/test_client_attach.py::'
+        'test_a_client_attaches_to_a_run_in_progress_follows_it_and_cancels_it_on_ctrl_c',
+        ("'--attach'",)),
     'identify --input ~/.ros/fivebar_calibration/latest/sweep.csv': ByTest(
         'tests/test_identify_cli.py::test_installed_entry_point', ("'--input'",)),
     'identify --input ~/.ros/fivebar_calibration/latest/bag': ByTest(
@@ -198,6 +210,21 @@ DOCUMENTED: dict[str, object] = {
     'ros2 run': Ros2(),
     'ros2 param get': Ros2(),
     'ros2 param set': Ros2(),
+    # the same without ros2
+    **{cmd: Ctl() for cmd in (
+        'fivebarctl call fivebar_calibration start',
+        'fivebarctl call fivebar_calibration cancel',
+        'fivebarctl call fivebar_calibration repeatability',
+        'fivebarctl call fivebar_driver home',
+        'fivebarctl echo fivebar_calibration/progress',
+        'fivebarctl echo fivebar_calibration/result --once',
+        'fivebarctl echo corrected_pose',
+        'fivebarctl param get fivebar_driver home_position',
+        "fivebarctl param set fivebar_driver calibration_switch_to_index '[]'",
+        'fivebarctl param list fivebar_calibration',
+        'fivebarctl status',
+        'fivebarctl nodes',
+    )},
     # real CiA 402 drives
     'sudo ip link set can0 type can bitrate 1000000': Hardware('a CAN interface'),
     'sudo ip link set can0 up': Hardware('a CAN interface'),
@@ -247,6 +274,7 @@ _EXE = r'(?:calibrate|identify|study|driver|interferometer) +-'
 _ROS2 = r'ros2 +(?:run|launch|service|topic|param|bag|node)\b'
 COMMAND = re.compile(
     r'^(?:[A-Z][A-Z0-9_]*=\S+ +)*(?:scripts/(?:run|test|setup)\b|' + _EXE + '|' + _ROS2
+    + r'|fivebarctl +\S'
     + r'|python +(?:-m +\S+|\S+\.py)|source +\S|colcon +\S|sudo +\S)')
 
 
@@ -622,6 +650,53 @@ def test_a_bench_command_names_a_bench_and_its_flags(command):
     source = (ROOT / script).read_text()
     for flag in (f for f in flags if f.startswith('-')):
         assert f"'{flag}'" in source or f'"{flag}"' in source, f'{script} has no {flag}'
+
+
+def ctl_problems(argv: list[str]) -> list[str]:
+    """What a ``fivebarctl ...`` command would be refused for, or names the contract lacks."""
+    # imported here so that a broken fivebarctl fails these tests only, not the whole file
+    from fivebar_calibration.cli import ctl as ctl_cli
+    try:
+        with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+            args = ctl_cli.parser().parse_args(argv[1:])
+    except ctl_cli.CtlError as exc:
+        return [f'refused by its parser: {exc.line}']
+    verb = argv[1]
+    if verb == 'call':
+        name = f'/{args.node}/{args.service.removeprefix("~/")}'
+        return [] if _resolves(name, SERVICES) else [f'no Trigger service {name}']
+    if verb == 'echo':
+        return [] if _resolves(args.topic, NAMES) else [f'no topic {args.topic}']
+    if verb == 'param':
+        node = args.node.lstrip('/')
+        wanted = args.names if argv[2] == 'get' else args.pairs[::2] if argv[2] == 'set' else []
+        if node not in NODE_OF:
+            return [f'no node {node}']
+        if argv[2] == 'set' and len(args.pairs) % 2:
+            return [f'{args.pairs}: not NAME VALUE pairs']
+        return [f'no parameter {n} of {node}' for n in wanted if n not in NODE_OF[node]]
+    if verb == 'status':
+        return [] if args.node.lstrip('/') in NODES else [f'no node {args.node}']
+    return []
+
+
+@pytest.mark.parametrize('command', _kind(Ctl))
+def test_a_fivebarctl_command_parses_and_uses_only_names_the_contract_has(command):
+    assert ctl_problems(_argv(command)) == []
+
+
+@pytest.mark.parametrize('command, problem', [
+    ('fivebarctl call fivebar_calibration begin', 'no Trigger service'),
+    ('fivebarctl echo fivebar_driver/state', 'no topic'),
+    ('fivebarctl param get fivebar_driver home', 'no parameter'),
+    ('fivebarctl param set fivebar_driver home_position', 'not NAME VALUE pairs'),
+    ("fivebarctl param set fivebar_driver home_position '[0.7, 2.4]' gird_size 8",
+     'no parameter'),
+    ('fivebarctl echo corrected_pose -n 0', 'refused by its parser'),
+    ('fivebarctl frobnicate', 'refused by its parser'),
+])
+def test_a_fivebarctl_command_with_a_wrong_name_is_caught(command, problem):
+    assert any(problem in p for p in ctl_problems(_argv(command))), command
 
 
 def test_hardware_commands_say_what_they_need():
