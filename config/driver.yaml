@@ -1,4 +1,4 @@
-# fivebar_driver parameters (--params-file format): paper nominal values (REFERENCE.md), SI units.
+# fivebar_driver parameters (--params-file format): the paper's nominal values (docs/paper.md), SI.
 # `/**` applies them whatever the node's name or namespace (-r __ns:=/robot1, -r __node:=...).
 /**:
   ros__parameters:
@@ -7,8 +7,8 @@
     # link_lengths_extended: [e, l11, l12, l21, l22]          # m; unset = use link_lengths
     nominal_home_position: [0.7853981633974483, 2.356194490192345]  # rad (read only)
     nominal_link_lengths: [0.025, 0.070, 0.100]                 # m (read only)
-    home_position_bound: 0.2                                    # rad
-    link_length_bound: 0.002                                    # m
+    home_position_bound: 0.2                                    # rad (read only)
+    link_length_bound: 0.002                                    # m (read only)
     calibration_file: ''                                        # params YAML loaded at start
     publish_rate: 100.0                                         # Hz
     time_scale: 1.0                                             # simulated s per wall s
@@ -23,15 +23,15 @@
     home_switch_sigma: 0.001                                    # rad
     index_margin: 0.01                                          # rad
     refuse_index_risk: true
-    # the calibration the driver runs on (issue 10; the calibration node writes these with the
-    # geometry in one atomic set, a calibration_file holds them too)
+    # the calibration the driver runs on (the calibration node writes these with the geometry
+    # in one atomic set; a calibration_file holds them too)
     robot_id: ''                                                # read only; '' = no check of the file's robot
     index_slip_policy: correct                                  # correct | refuse
     calibration_id: ''                                          # '' none | manual | the id
     calibration_date: ''                                        # ISO 8601 UTC
     calibration_robot_id: ''                                    # the robot the calibration was made on
     # calibration_switch_to_index: [d0_1, d0_2]                 # rad; unset = no record, no slip check
-    # calibrated_region: [x_min, x_max, y_min, y_max]           # m, fivebar_base; unset = unknown
+    # calibrated_region: [x_min, x_max, y_min, y_max]           # m, corrected_pose's frame; unset = unknown
     calibration_lease: 0.0                                      # s; 0 = a write is permanent
     sim_profile: paper_simulation                               # name or YAML path
     sim_seed: -1                                                # -1 = fresh entropy

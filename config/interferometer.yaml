@@ -1,5 +1,5 @@
 # interferometer parameters (--params-file format), SI units. noise_sigma is the paper's
-# simulation sigma, 0.01 mm per axis (REFERENCE.md, paper IV.A).
+# simulation sigma, 0.01 mm per axis (docs/paper.md, paper IV.A).
 /**:
   ros__parameters:
     mode: displacement              # displacement | absolute

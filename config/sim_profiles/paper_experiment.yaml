@@ -1,4 +1,4 @@
-# The paper's experiment as a simulation: truth = REFERENCE.md Table III "regression + lengths".
+# The paper's experiment as a simulation: truth = the paper's Table III "regression + lengths".
 description: paper Table III regression + lengths as the true robot
 true_home_position: [0.734212, 2.420469]                      # rad
 true_link_lengths: [0.024889896, 0.069854834, 0.099864719]    # m: e, l1, l2

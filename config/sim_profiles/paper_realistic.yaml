@@ -1,4 +1,4 @@
-# The paper's experiment robot (truth = REFERENCE.md Table III "regression + lengths", as
+# The paper's experiment robot (truth = the paper's Table III "regression + lengths", as
 # paper_experiment) with the errors a real small five-bar has outside the calibration model
 # (fivebar_driver.sim.plant_errors; SI units). Magnitudes are typical values for links of
 # 0.07 / 0.1 m and precision drives, chosen before looking at the result, not fitted to the

@@ -1,4 +1,4 @@
-# Calibration day of an index-slip pair (issue 10). The paper simulation's robot with motor 1's
+# Calibration day of an index-slip pair. The paper simulation's robot with motor 1's
 # home switch 0.02 rad (1.15 deg) before its home index: outside the default index_margin
 # (0.01 rad), so homing repeats (home_switch_sigma 0.001 rad is 20 sigma away from the index).
 # Its later twin slip_plus_one.yaml is the same robot after that switch moved 0.035 rad.

@@ -1,4 +1,4 @@
-# Calibration day of the other index-slip pair (issue 10): motor 2's home switch 0.02 rad after
+# Calibration day of the other index-slip pair: motor 2's home switch 0.02 rad after
 # the index below its home index (switch_offset P - 0.02 rad, P = 2 pi / 64), outside the default
 # index_margin. Its later twin slip_minus_one.yaml: the same robot after that switch moved back.
 description: calibration day, motor 2's switch 0.02 rad after the index below its home index
