@@ -9,7 +9,7 @@
     nominal_link_lengths: [0.025, 0.070, 0.100]                 # m (read only)
     home_position_bound: 0.2                                    # rad (read only)
     link_length_bound: 0.002                                    # m (read only)
-    calibration_file: ''                                        # params YAML loaded at start
+    calibration_file: ''                                        # a calibration.yaml, checked whole at start
     publish_rate: 100.0                                         # Hz
     time_scale: 1.0                                             # simulated s per wall s
     max_velocity: 2.0                                           # rad/s
