@@ -317,9 +317,8 @@ class DriverNode(Node):
         if changed & set(names.GEOMETRY_PARAMS):
             self.controller.model = self._model()
             g = self._geometry_values()
-            self.get_logger().info(
-                'adopted ' + ', '.join(f'{n} = {g[n]}' for n in names.GEOMETRY_PARAMS
-                                       if n in changed))
+            adopted = (f'{n} = {g[n]}' for n in names.GEOMETRY_PARAMS if n in changed)
+            self.get_logger().info('adopted ' + ', '.join(adopted))
         if changed & set(LIMIT_PARAMS):
             self.controller.limits = self._limits()
         self.calibration.after_set(parameters)
