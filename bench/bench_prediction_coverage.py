@@ -71,6 +71,7 @@ from fivebar_calibration.identification.study import simulate_sweep
 from fivebar_calibration.sweep.record import Sweep
 from fivebar_driver.control import params as driver_params
 from fivebar_driver.control.controller import MOVING
+from fivebar_driver.nodes import interferometer_params
 from fivebar_driver.sim.plant_errors import Unmodelled
 from fivebar_driver.sim.profiles import ProfileError, SimProfile, load_profile
 from fivebar_interfaces_py.contract import names
@@ -89,7 +90,7 @@ def _default(specs, name: str):
 
 def default_sensor_sigma() -> float:
     """The simulated interferometer's default noise per sample and axis, m."""
-    return float(max(_default(driver_params.SIM_SENSOR_PARAMS, names.P_NOISE_SIGMA)))
+    return float(max(_default(interferometer_params.SIM_SENSOR_PARAMS, names.P_NOISE_SIGMA)))
 
 
 def default_joint_limits() -> tuple[list[float], list[float]]:

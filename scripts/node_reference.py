@@ -24,6 +24,7 @@ from typing import Any
 from fivebar_calibration import settings
 from fivebar_driver.control import params
 from fivebar_driver.nodes import backends as hardware
+from fivebar_driver.nodes import interferometer_params
 from fivebar_interfaces_py.contract.param_spec import ParamSpec
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,7 +68,7 @@ def registry_nodes() -> tuple[NodeDoc, ...]:
         NodeDoc('interferometer', 'interferometer',
                 'The sensor: the end point measured by two laser beams.',
                 (Group('every backend', (hardware.backend_param(hardware.SENSOR_BACKENDS),
-                                         *params.INTERFEROMETER_PARAMS)),
+                                         *interferometer_params.INTERFEROMETER_PARAMS)),
                  *_backend_groups(hardware.SENSOR_BACKENDS))),
         NodeDoc('fivebar_calibration', 'calibrate',
                 'The calibration: sweep, identify, adopt on the driver, verify, persist.',

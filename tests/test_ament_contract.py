@@ -12,13 +12,14 @@ from pathlib import Path
 import pytest
 
 from fivebar_driver.control import params
+from fivebar_driver.nodes import interferometer_params as sensor_params
 
 EXECUTABLES = {
     'fivebar_interfaces_py': (),
     'fivebar_driver': ('driver', 'interferometer'),
     'fivebar_calibration': ('calibrate', 'identify', 'study', 'fivebarctl'),
 }
-SPECS = {'driver': params.DRIVER_PARAMS, 'interferometer': params.INTERFEROMETER_PARAMS}
+SPECS = {'driver': params.DRIVER_PARAMS, 'interferometer': sensor_params.INTERFEROMETER_PARAMS}
 NODE_OPTIONS = {'driver': ('-p', 'sim_profile:=nominal'), 'interferometer': ()}
 
 

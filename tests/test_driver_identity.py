@@ -12,10 +12,10 @@ import math
 import numpy as np
 import pytest
 
-from fivebar_driver.control import calibration_record, params
+from fivebar_driver.control import calibration_file, calibration_record, params
 from fivebar_interfaces_py.contract import names
 
-SECTIONS = params.section_names('fivebar_driver')
+SECTIONS = calibration_file.section_names('fivebar_driver')
 B = params.GeometryBounds()
 CURRENT = {names.P_HOME_POSITION: [0.785, 2.356], names.P_LINK_LENGTHS: [0.025, 0.07, 0.1],
            names.P_LINK_LENGTHS_EXTENDED: []}
@@ -40,12 +40,13 @@ def write(tmp_path, robot='r2'):
 
 def test_a_file_made_on_another_robot_is_refused_whole(tmp_path):
     path = write(tmp_path, 'r2')
-    with pytest.raises(params.CalibrationFileError) as info:
-        params.load_calibration_file(path, SECTIONS, B, CURRENT, robot_id='r1')
+    with pytest.raises(calibration_file.CalibrationFileError) as info:
+        calibration_file.load_calibration_file(path, SECTIONS, B, CURRENT, robot_id='r1')
     assert str(info.value) == f'{path}: made on robot r2, this driver is robot r1'
     # a driver without robot_id, or the right robot: adopted with its record
     for robot_id in ('', 'r2'):
-        found = params.load_calibration_file(path, SECTIONS, B, CURRENT, robot_id=robot_id)
+        found = calibration_file.load_calibration_file(path, SECTIONS, B, CURRENT,
+                                                       robot_id=robot_id)
         assert found[names.P_CALIBRATION_ID] == '3f2a9c'
         assert found[names.P_CALIBRATION_DATE].startswith('2025-01-31T12:00:00')
         assert found[names.P_CALIBRATION_SWITCH_TO_INDEX] == [0.0201, 0.0490]

@@ -140,14 +140,14 @@ def run_harness(out: Path, writes: int, naive: bool = False, seed: int = 5,
 
 def test_calibration_yaml_is_never_torn_by_a_sigkill_during_200_writes(tmp_path):
     from fivebar_calibration.output import persist
-    from fivebar_driver.control import params
+    from fivebar_driver.control import calibration_file, params
     seen = run_harness(tmp_path, WRITES)
     assert seen['done'] >= WRITES and seen['kills'] >= 10, seen
     assert seen['torn'] == [], seen['torn'][:5]
     assert seen['reads'] > 100, seen
     # what is left loads whole into a driver, and every history copy is complete too
-    values = params.load_calibration_file(
-        str(tmp_path / 'calibration.yaml'), params.section_names('fivebar_driver'),
+    values = calibration_file.load_calibration_file(
+        str(tmp_path / 'calibration.yaml'), calibration_file.section_names('fivebar_driver'),
         params.GeometryBounds(), {'home_position': [0.785, 2.356], 'link_lengths': [0.025, 0.07,
                                                                                     0.1],
                                   'link_lengths_extended': []})

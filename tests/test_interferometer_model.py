@@ -4,8 +4,8 @@ noise, resolution, faults, freshness."""
 import numpy as np
 import pytest
 
-from fivebar_driver.control import params
 from fivebar_driver.hardware.sensor import ERROR, OK, WARN, SensorBackend
+from fivebar_driver.nodes import interferometer_params
 from fivebar_driver.sim.interferometer import (
     GROUND_TRUTH_TIMEOUT,
     InterferometerConfig,
@@ -124,8 +124,8 @@ class Clock:
 
 def sim_sensor(**overrides) -> tuple[SimulatedInterferometer, Clock]:
     clock = Clock()
-    values = {s.name: s.default for s in (*params.INTERFEROMETER_PARAMS,
-                                          *params.SIM_SENSOR_PARAMS)}
+    values = {s.name: s.default for s in (*interferometer_params.INTERFEROMETER_PARAMS,
+                                          *interferometer_params.SIM_SENSOR_PARAMS)}
     values.update({names.P_NOISE_SIGMA: [0.0, 0.0], names.P_RESOLUTION: 0.0, **overrides})
     sensor = SimulatedInterferometer(frame_rotation=0.0, seed=1, clock=clock)
     sensor.configure(values.__getitem__)
@@ -162,8 +162,8 @@ def test_simulated_sensor_beam_faults_and_reconfiguration():
     s = sensor.status()
     assert s.level == ERROR and s.message == 'beam interrupted: no samples until ~/zero'
     assert s.values['beam'] == 'interrupted' and sensor.sample() is None
-    values = {s.name: s.default for s in (*params.INTERFEROMETER_PARAMS,
-                                          *params.SIM_SENSOR_PARAMS)}
+    values = {s.name: s.default for s in (*interferometer_params.INTERFEROMETER_PARAMS,
+                                          *interferometer_params.SIM_SENSOR_PARAMS)}
     values[names.P_MODE] = measurement.ABSOLUTE
     sensor.configure(values.__getitem__)   # beam restored: the count stays lost
     assert sensor.status().message.startswith('count lost after a beam interruption')

@@ -20,6 +20,7 @@ import pytest
 from fivebar_calibration import settings
 from fivebar_driver.control import params
 from fivebar_driver.nodes import backends as hardware
+from fivebar_driver.nodes import interferometer_params as sensor_params
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / 'scripts' / 'node_reference.py'
@@ -58,7 +59,7 @@ def test_docs_nodes_md_is_what_the_registry_renders():
 def test_the_reference_lists_every_parameter_each_node_declares_and_prints_with_h():
     rows = _rows(NODES_MD.read_text())
     driver = hardware.all_params(hardware.MOTOR_BACKENDS, params.DRIVER_PARAMS)
-    sensor = hardware.all_params(hardware.SENSOR_BACKENDS, params.INTERFEROMETER_PARAMS)
+    sensor = hardware.all_params(hardware.SENSOR_BACKENDS, sensor_params.INTERFEROMETER_PARAMS)
     assert set(rows['fivebar_driver']) == {s.name for s in driver}
     assert set(rows['interferometer']) == {s.name for s in sensor}
     assert rows['fivebar_calibration'] == list(settings.PARAMETERS)

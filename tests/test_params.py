@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from fivebar_driver.control import params
+from fivebar_driver.control import calibration_file, params
+from fivebar_driver.nodes import interferometer_params
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics as k
 
@@ -21,7 +22,7 @@ CURRENT = {
     names.P_JOINT_LOWER: [-0.5, 1.14],
     names.P_JOINT_UPPER: [2.0, 3.64],
 }
-SECTIONS = params.section_names('fivebar_driver', '/')
+SECTIONS = calibration_file.section_names('fivebar_driver', '/')
 
 
 def write(changes, busy=None):
@@ -106,7 +107,7 @@ def test_extended_lengths_override_the_paper_model():
 
 
 def test_interferometer_writes():
-    check = params.check_interferometer_write
+    check = interferometer_params.check_interferometer_write
     assert check({names.P_MODE: 'absolute', names.P_NOISE_SIGMA: [0.0, 1e-6]}) is None
     assert 'mode must be one of displacement, absolute' in check({names.P_MODE: 'relative'})
     assert 'noise_sigma must be double[2]' in check({names.P_NOISE_SIGMA: [1e-6]})
@@ -120,8 +121,8 @@ def test_usage_lists_every_parameter_with_its_unit():
         assert f'  {spec.name} (' in text
     assert 'rad' in text and ' m' in text and 'Hz' in text
     assert len({s.name for s in params.DRIVER_PARAMS}) == len(params.DRIVER_PARAMS)
-    for spec in (*params.DRIVER_PARAMS, *params.INTERFEROMETER_PARAMS,
-                 *params.SIM_MOTOR_PARAMS, *params.SIM_SENSOR_PARAMS):
+    for spec in (*params.DRIVER_PARAMS, *interferometer_params.INTERFEROMETER_PARAMS,
+                 *params.SIM_MOTOR_PARAMS, *interferometer_params.SIM_SENSOR_PARAMS):
         assert spec.description and (spec.range is None or spec.range[0] < spec.range[1])
         assert spec.param_type in ('double', 'double[]', 'integer', 'bool', 'string')
 
@@ -131,7 +132,7 @@ def test_usage_lists_every_parameter_with_its_unit():
 def load(tmp_path, text, sections=SECTIONS):
     path = tmp_path / 'calibration.yaml'
     path.write_text(text)
-    return params.load_calibration_file(str(path), sections, B, CURRENT)
+    return calibration_file.load_calibration_file(str(path), sections, B, CURRENT)
 
 
 GOOD = '''\
@@ -148,7 +149,7 @@ def test_calibration_file_in_params_file_format(tmp_path):
                      names.P_LINK_LENGTHS: [0.02497, 0.07003, 0.09997]}
     wildcard = load(tmp_path, GOOD.replace('fivebar_driver:', '/**:'))
     assert wildcard == found
-    ns = params.section_names('fivebar_driver', '/robot1')
+    ns = calibration_file.section_names('fivebar_driver', '/robot1')
     assert load(tmp_path, GOOD.replace('fivebar_driver:', '/robot1/fivebar_driver:'), ns) == found
     home_only = load(tmp_path, 'fivebar_driver:\n  ros__parameters:\n'
                      '    home_position: [0.7, 2.44]\n    other: 1\n')
@@ -168,14 +169,14 @@ def test_calibration_file_in_params_file_format(tmp_path):
     (GOOD.replace('[0.6981317, 2.4434610]', "['a', 'b']"), 'numbers'),
 ])
 def test_bad_calibration_files_are_refused_whole(tmp_path, text, reason):
-    with pytest.raises(params.CalibrationFileError) as info:
+    with pytest.raises(calibration_file.CalibrationFileError) as info:
         load(tmp_path, text)
     assert reason in str(info.value) and '\n' not in str(info.value)
 
 
 def test_missing_calibration_file(tmp_path):
-    with pytest.raises(params.CalibrationFileError, match='cannot read'):
-        params.load_calibration_file(str(tmp_path / 'nope.yaml'), SECTIONS, B, CURRENT)
+    with pytest.raises(calibration_file.CalibrationFileError, match='cannot read'):
+        calibration_file.load_calibration_file(str(tmp_path / 'nope.yaml'), SECTIONS, B, CURRENT)
 
 
 def test_bounds_are_relative_to_the_configured_nominal():

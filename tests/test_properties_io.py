@@ -21,7 +21,8 @@ from fivebar_calibration.formats.sweep_csv import (
 )
 from fivebar_calibration.output import persist
 from fivebar_calibration.sweep.record import Sweep, make_meta
-from fivebar_driver.control import params
+from fivebar_driver.control import calibration_file, params
+from fivebar_driver.nodes import interferometer_params
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.model import kinematics as kin
 
@@ -193,7 +194,7 @@ def test_a_driver_write_is_accepted_only_when_whole_and_within_bounds(changes, b
                        st.one_of(VALUE, st.sampled_from(['absolute', 'displacement'])),
                        min_size=1))
 def test_an_interferometer_write_gives_a_reason_or_none(changes):
-    _reason_ok(params.check_interferometer_write(changes))
+    _reason_ok(interferometer_params.check_interferometer_write(changes))
 
 
 @SETTINGS
@@ -208,7 +209,7 @@ def test_a_calibration_node_write_gives_a_reason_or_none(name, value):
 
 # -- the calibration file -----------------------------------------------------------------------
 
-SECTIONS = params.section_names('fivebar_driver', '/')
+SECTIONS = calibration_file.section_names('fivebar_driver', '/')
 YAML_VALUE = st.recursive(
     st.one_of(NUMBER, st.none(), st.text(max_size=6)),
     lambda inner: st.one_of(st.lists(inner, max_size=5),
@@ -222,8 +223,8 @@ YAML_VALUE = st.recursive(
 @given(YAML_VALUE)
 def test_any_parsed_calibration_file_is_adopted_whole_or_refused(data):
     try:
-        found = params.parse_calibration(data, SECTIONS, B, CURRENT)
-    except params.CalibrationFileError as exc:
+        found = calibration_file.parse_calibration(data, SECTIONS, B, CURRENT)
+    except calibration_file.CalibrationFileError as exc:
         assert '\n' not in str(exc)
         return
     values = {**CURRENT, **found}
@@ -238,8 +239,8 @@ def test_any_calibration_file_text_is_adopted_whole_or_refused(tmp_path_factory,
     path = tmp_path_factory.mktemp('c') / 'calibration.yaml'
     path.write_text(text)
     try:
-        params.load_calibration_file(str(path), SECTIONS, B, CURRENT)
-    except params.CalibrationFileError as exc:
+        calibration_file.load_calibration_file(str(path), SECTIONS, B, CURRENT)
+    except calibration_file.CalibrationFileError as exc:
         assert '\n' not in str(exc)
 
 
@@ -255,8 +256,8 @@ def test_a_written_calibration_file_cut_anywhere_is_never_half_loaded(tmp_path_f
     path.write_text(FULL[:cut])
     whole = yaml.safe_load(FULL)['fivebar_driver']['ros__parameters']
     try:
-        found = params.load_calibration_file(str(path), SECTIONS, B, CURRENT)
-    except params.CalibrationFileError as exc:
+        found = calibration_file.load_calibration_file(str(path), SECTIONS, B, CURRENT)
+    except calibration_file.CalibrationFileError as exc:
         assert '\n' not in str(exc)
         return
     assert found == whole   # all of it, or nothing

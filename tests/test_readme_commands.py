@@ -52,6 +52,7 @@ from fivebar_calibration.cli import identify as identify_cli
 from fivebar_calibration.cli import study as study_cli
 from fivebar_driver.control import params
 from fivebar_driver.nodes import backends as hardware
+from fivebar_driver.nodes import interferometer_params
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.contract.param_spec import ParamSpec
 
@@ -381,7 +382,7 @@ def test_the_extraction_finds_commands_in_blocks_and_spans(tmp_path):
 DRIVER_SPECS = {s.name: s for s in hardware.all_params(hardware.MOTOR_BACKENDS,
                                                        params.DRIVER_PARAMS)}
 SENSOR_SPECS = {s.name: s for s in hardware.all_params(hardware.SENSOR_BACKENDS,
-                                                       params.INTERFEROMETER_PARAMS)}
+                                                       interferometer_params.INTERFEROMETER_PARAMS)}
 NODE_SPECS: dict[str, dict[str, ParamSpec]] = {
     'calibrate': settings.PARAMETERS, 'driver': DRIVER_SPECS, 'interferometer': SENSOR_SPECS,
     'scripts/run': settings.PARAMETERS}

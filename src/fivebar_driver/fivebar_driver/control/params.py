@@ -1,29 +1,15 @@
-"""Parameters of the driver and the interferometer: declarations and pure validation (no rclpy).
+"""Parameters of the driver: declarations and pure validation (no rclpy).
 
-The nodes declare what ``DRIVER_PARAMS`` / ``INTERFEROMETER_PARAMS`` list, plus the parameters of
-the backend they run on (``SIM_MOTOR_PARAMS`` / ``SIM_SENSOR_PARAMS`` for the simulation; the
+The driver declares what ``DRIVER_PARAMS`` lists, plus the parameters of the backend it runs on
+(``SIM_MOTOR_PARAMS`` for the simulation; the interferometer's are in
+``nodes.interferometer_params``; the
 ``backend`` choice itself is declared from ``fivebar_driver.nodes.backends``): one place for names,
 defaults, units and ranges (``param_spec.ParamSpec``; ``usage`` prints them for ``-h``). They call
 the ``check_*`` functions from their on-set callbacks: each returns a one-line reason to refuse,
 or None. Nothing here has side effects, so a refused write changes nothing. The nominal geometry
 is ``kinematics.NOMINAL``.
 
-The calibration file (``calibration_file``) is a parameters YAML in ``--params-file`` format::
-
-    fivebar_driver:            # or /** or the node's full name, e.g. /robot1/fivebar_driver
-      ros__parameters:
-        home_position: [0.7, 2.44]           # rad
-        link_lengths: [0.02497, 0.07003, 0.09997]   # m (e, l1, l2)
-        link_lengths_extended: []            # m (e, l11, l12, l21, l22), optional
-        calibration_id: ...                  # optional record (RECORD_PARAMS): id, date, robot,
-        calibration_robot_id: robot1         #   switch-to-index d0 (rad), calibrated_region (m)
-
-A file whose ``calibration_robot_id`` names another robot than the driver's non-empty
-``robot_id`` is refused whole, like any other bad file.
-``load_calibration_file`` checks all of it before anything is adopted: the file is loaded whole
-or not at all. A file that carries the ``names.CALIBRATION_FILE_COMPLETE`` line (every file the
-calibration writes) must also end with ``names.CALIBRATION_FILE_END``: one cut short is refused
-even where what is left still parses (``home_position`` without ``link_lengths``).
+The calibration file the driver loads at start is read by ``control.calibration_file``.
 """
 
 from __future__ import annotations
@@ -32,15 +18,13 @@ import datetime
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from fivebar_interfaces_py.contract import names
 from fivebar_interfaces_py.contract.param_spec import ParamSpec, usage
-from fivebar_interfaces_py.model import kinematics, measurement
+from fivebar_interfaces_py.model import kinematics
 
 __all__ = ['ParamSpec', 'usage']   # re-exported: the nodes' -h
 
@@ -180,42 +164,6 @@ CIA402_MOTOR_PARAMS = (
               read_only=True),
     *SIM_MOTOR_PARAMS,
 )
-
-INTERFEROMETER_PARAMS = (
-    ParamSpec(names.P_MODE, measurement.DISPLACEMENT,
-              'displacement (since the last ~/zero) or absolute (base-frame positions)',
-              choices=measurement.MODES),
-    ParamSpec(names.P_RATE, 100.0, 'sample rate of measured_position', 'Hz', (0.1, 2000.0)),
-    # a calibration waits for diagnostics newer than its last reading (no beam break unseen):
-    # up to one period, twice a run
-    ParamSpec(names.P_DIAGNOSTICS_PERIOD, 1.0,
-              'period of /diagnostics (also published on every change)', 's', (0.05, 10.0),
-              read_only=True),
-    # the driver's slowest publish_rate is 1 Hz, and a driver restarted under load can take
-    # seconds to be matched again; keep it below the calibration's service_timeout (default
-    # 5 s), which waits for this answer
-    ParamSpec(names.P_ZERO_TIMEOUT, 4.0,
-              'how long ~/zero waits for a position stamped after the request before it fails',
-              's', (0.1, 60.0), read_only=True),
-)
-
-#: Parameters of the simulated interferometer (backend 'sim'), declared only for that backend.
-SIM_SENSOR_PARAMS = (
-    ParamSpec(names.P_NOISE_SIGMA, [1e-5, 1e-5],
-              'Gaussian noise standard deviation per axis (x, y)', 'm', length=(2,)),
-    ParamSpec(names.P_RESOLUTION, 1e-9, 'reading resolution (quantisation step)', 'm',
-              (0.0, 1e-3)),
-    ParamSpec(names.P_MISALIGNMENT, 0.0,
-              "beam-axis misalignment: rotation of the beams vs the base frame, added to the "
-              "sim_profile's frame_rotation", 'rad', (-0.1, 0.1)),
-    ParamSpec(names.P_BEAM_INTERRUPTED, False,
-              'fault injection: beam blocked; no samples, diagnostics ERROR until ~/zero'),
-    ParamSpec(names.P_SEED, -1, 'seed of the noise; -1 = fresh entropy', read_only=True),
-    ParamSpec(names.P_SIM_PROFILE, '',
-              'simulation profile whose frame_rotation the beams see; empty = none',
-              read_only=True),
-)
-
 
 # -- value checks -----------------------------------------------------------------------------
 
@@ -421,104 +369,3 @@ def check_calibration_write(changes: Mapping[str, Any], robot_id: str = '',
             return f'{name} must be a string'
     reason = foreign_robot(changes.get(names.P_CALIBRATION_ROBOT_ID, ''), robot_id)
     return f'calibration {reason}' if reason else None
-
-
-def check_interferometer_write(changes: Mapping[str, Any]) -> str | None:
-    if names.P_MODE in changes and changes[names.P_MODE] not in measurement.MODES:
-        return (f'mode must be one of {", ".join(measurement.MODES)}, '
-                f'got {changes[names.P_MODE]!r}')
-    if names.P_NOISE_SIGMA in changes:
-        v, reason = as_vector(names.P_NOISE_SIGMA, changes[names.P_NOISE_SIGMA], 2)
-        if v is None:
-            return reason
-        if np.any(v < 0):
-            return 'noise_sigma must be >= 0 (m)'
-    return None
-
-
-# -- calibration file ---------------------------------------------------------------------
-
-class CalibrationFileError(ValueError):
-    """A calibration file that cannot be adopted; the message is one line."""
-
-
-def section_names(node_name: str, namespace: str = '/') -> list[str]:
-    """Keys of a params file that address this node, lowest precedence first."""
-    ns = namespace.rstrip('/')
-    full = f'{ns}/{node_name}'
-    return ['/**', node_name, '/' + node_name, full.lstrip('/'), full]
-
-
-def _record_values(found: Mapping[str, Any], robot_id: str, index_period: float
-                   ) -> dict[str, Any]:
-    """The record keys of a file, checked (a YAML timestamp is taken as its ISO text)."""
-    record = {}
-    for n in names.RECORD_PARAMS:
-        if n in found:
-            v = found[n]
-            record[n] = v.isoformat() if isinstance(v, (datetime.date, datetime.datetime)) else v
-    reason = foreign_robot(record.get(names.P_CALIBRATION_ROBOT_ID, ''), robot_id) \
-        or check_calibration_write(record, '', index_period)
-    if reason:
-        raise CalibrationFileError(reason)
-    return {n: [float(x) for x in v] if isinstance(v, list) else v for n, v in record.items()}
-
-
-def parse_calibration(data: Any, sections: Sequence[str],
-                      bounds: GeometryBounds, current: Mapping[str, Any], robot_id: str = '',
-                      index_period: float = DEFAULT_INDEX_PERIOD) -> dict[str, Any]:
-    """Geometry and record values of a parsed calibration file, all checked (the record made
-    on another robot than a non-empty ``robot_id`` too); CalibrationFileError if not."""
-    if not isinstance(data, dict):
-        raise CalibrationFileError('not a parameters file (expected a YAML mapping)')
-    found: dict[str, Any] = {}
-    matched = False
-    for key in dict.fromkeys(sections):
-        if key in data:
-            matched = True
-            section = data[key]
-            params = section.get('ros__parameters') if isinstance(section, dict) else None
-            if not isinstance(params, dict):
-                raise CalibrationFileError(f'section {key!r} has no ros__parameters mapping')
-            found.update({k: v for k, v in params.items()
-                          if k in names.GEOMETRY_PARAMS or k in names.RECORD_PARAMS})
-    if not matched:
-        raise CalibrationFileError(
-            f'no section for this node ({" or ".join(sorted(set(sections[1:3])))} or /**)')
-    if not any(n in found for n in names.GEOMETRY_PARAMS):
-        raise CalibrationFileError(f'no {", ".join(names.GEOMETRY_PARAMS)} in ros__parameters')
-    record = _record_values(found, robot_id, index_period)
-    values = {n: found.get(n, current[n]) for n in names.GEOMETRY_PARAMS}
-    reason = check_geometry(values, bounds)
-    if reason:
-        raise CalibrationFileError(reason)
-    geometry = {n: [float(x) for x in found[n]] for n in names.GEOMETRY_PARAMS if n in found}
-    return {**geometry, **record}
-
-
-def load_calibration_file(path: str, sections: Sequence[str], bounds: GeometryBounds,
-                          current: Mapping[str, Any], robot_id: str = '',
-                          index_period: float = DEFAULT_INDEX_PERIOD) -> dict[str, Any]:
-    """Read and check a calibration file; CalibrationFileError with a one-line reason."""
-    try:
-        text = Path(path).expanduser().read_text()
-    except OSError as exc:
-        raise CalibrationFileError(f'cannot read {path}: {exc.strerror or exc}') from None
-    lines = [line.strip() for line in text.splitlines() if line.strip()]
-    if names.CALIBRATION_FILE_COMPLETE in lines and lines[-1] != names.CALIBRATION_FILE_END:
-        raise CalibrationFileError(f'{path} is truncated: it was written complete only with the '
-                                   f'last line {names.CALIBRATION_FILE_END!r}, which is missing')
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        problem = getattr(exc, 'problem', None) or 'invalid YAML'
-        raise CalibrationFileError(f'{path} is not valid YAML{where}: {problem}') from None
-    except ValueError as exc:   # PyYAML lets int() errors through (an integer of 5000 digits)
-        raise CalibrationFileError(f'{path} is not valid YAML: {exc}'.splitlines()[0]) \
-            from None
-    try:
-        return parse_calibration(data, sections, bounds, current, robot_id, index_period)
-    except CalibrationFileError as exc:
-        raise CalibrationFileError(f'{path}: {exc}') from None

@@ -18,6 +18,7 @@ from typing import Generic, TypeVar
 from fivebar_driver.control import params
 from fivebar_driver.hardware.backend import BackendError, MotorBackend
 from fivebar_driver.hardware.sensor import ParameterReader, SensorBackend
+from fivebar_driver.nodes import interferometer_params
 from fivebar_driver.sim.interferometer import SimulatedInterferometer
 from fivebar_driver.sim.motors import SimulatedMotorBackend, SimulationSide
 from fivebar_driver.sim.profiles import ProfileError, load_profile
@@ -142,7 +143,7 @@ MOTOR_BACKENDS: dict[str, BackendKind[MotorHardware]] = {
                                       'ones driving the true robot of sim_profile)'),
 }
 SENSOR_BACKENDS: dict[str, BackendKind[SensorHardware]] = {
-    names.BACKEND_SIM: BackendKind(_sim_sensor, params.SIM_SENSOR_PARAMS,
+    names.BACKEND_SIM: BackendKind(_sim_sensor, interferometer_params.SIM_SENSOR_PARAMS,
                                    'simulated interferometer measuring sim/ground_truth'),
 }
 

@@ -37,6 +37,11 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fivebar_driver.control import calibration_record, params
+from fivebar_driver.control.calibration_file import (
+    CalibrationFileError,
+    load_calibration_file,
+    section_names,
+)
 from fivebar_driver.control.controller import (
     HOMING,
     IDLE,
@@ -275,10 +280,10 @@ class DriverNode(Node):
         if not path:
             return 'none'
         try:
-            found = params.load_calibration_file(
-                path, params.section_names(self.get_name(), self.get_namespace()), self.bounds,
+            found = load_calibration_file(
+                path, section_names(self.get_name(), self.get_namespace()), self.bounds,
                 self._geometry_values(), self.value(names.P_ROBOT_ID), self.index_period)
-        except params.CalibrationFileError as exc:
+        except CalibrationFileError as exc:
             self.get_logger().error(f'calibration file not adopted: {exc}; running on '
                                     'nominal values')
             self._set_values(nominal)

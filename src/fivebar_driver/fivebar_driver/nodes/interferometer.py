@@ -33,8 +33,8 @@ from rclpy.task import Future
 from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
-from fivebar_driver.control import params
 from fivebar_driver.nodes import backends as hardware
+from fivebar_driver.nodes import interferometer_params as sensor_params
 from fivebar_driver.nodes.common import Ticker, run, while_context_ok
 from fivebar_interfaces_py.contract import conversions, names, qos
 from fivebar_interfaces_py.runtime.feed import Feed
@@ -49,19 +49,19 @@ SUMMARY = ('interferometer: two-axis position sensor (the sim backend: a simulat
            'frame interferometer, m), /diagnostics (pub); sim/ground_truth (sub, sim backend). '
            'Services: ~/zero, ~/interrupt_beam (sim backend).')
 #: Every parameter any interferometer node may declare, for -h.
-ALL_PARAMS = hardware.all_params(hardware.SENSOR_BACKENDS, params.INTERFEROMETER_PARAMS)
+ALL_PARAMS = hardware.all_params(hardware.SENSOR_BACKENDS, sensor_params.INTERFEROMETER_PARAMS)
 
 
 class InterferometerNode(Node):
     def __init__(self) -> None:
         super().__init__(names.INTERFEROMETER_NODE)
         declare_parameters(self, (hardware.backend_param(hardware.SENSOR_BACKENDS),
-                                  *params.INTERFEROMETER_PARAMS))
+                                  *sensor_params.INTERFEROMETER_PARAMS))
         try:
             kind = hardware.backend_kind(hardware.SENSOR_BACKENDS, self._value(names.P_BACKEND))
             declare_parameters(self, kind.params)
-            reason = params.check_interferometer_write(
-                {s.name: self._value(s.name) for s in (*params.INTERFEROMETER_PARAMS,
+            reason = sensor_params.check_interferometer_write(
+                {s.name: self._value(s.name) for s in (*sensor_params.INTERFEROMETER_PARAMS,
                                                        *kind.params)})
             if reason:
                 raise StartupError(reason)
@@ -116,7 +116,7 @@ class InterferometerNode(Node):
     # -- parameters ------------------------------------------------------------------------
     def _check_parameters(self, parameters: Sequence[Parameter]) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
-        reason = params.check_interferometer_write(changes) or self.sensor.check(changes)
+        reason = sensor_params.check_interferometer_write(changes) or self.sensor.check(changes)
         return SetParametersResult(successful=reason is None, reason=reason or '')
 
     def _apply_parameters(self, parameters: Sequence[Parameter]) -> None:
