@@ -77,8 +77,9 @@ def test_calibration_yaml_is_a_params_file_the_driver_loads(tmp_path):
     persist.atomic_write(path, text)
     assert persist.load_calibration_yaml(path, '/fivebar_driver')['home_position'] == [0.73, 2.42]
     params_mod = pytest.importorskip('fivebar_driver.control.params')
-    found = params_mod.load_calibration_file(
-        str(path), params_mod.section_names('fivebar_driver', '/'), params_mod.GeometryBounds(),
+    cal_file = pytest.importorskip('fivebar_driver.control.calibration_file')
+    found = cal_file.load_calibration_file(
+        str(path), cal_file.section_names('fivebar_driver', '/'), params_mod.GeometryBounds(),
         {'home_position': [0.785, 2.356], 'link_lengths': [0.025, 0.07, 0.1],
          'link_lengths_extended': []})
     assert found['home_position'] == [0.73, 2.42]

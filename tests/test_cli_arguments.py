@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 
 import pytest
@@ -34,8 +35,8 @@ def sweep_with_cpr(tmp_path_factory):
     """A sweep CSV whose meta lines carry the encoder's counts per revolution."""
     path = tmp_path_factory.mktemp('cpr') / 'sweep.csv'
     sw = sweep('displacement', noise=1e-5, seed=1, true=paper_truth(True))
-    sw.meta = make_meta('displacement', noise_sigma=sw.meta['noise_sigma'],
-                        counts_per_revolution=CPR)
+    sw = dataclasses.replace(sw, meta=make_meta('displacement', noise_sigma=sw.meta['noise_sigma'],
+                                                 counts_per_revolution=CPR))
     write_sweep(path, sw)
     return path
 

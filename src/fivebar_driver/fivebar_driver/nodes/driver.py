@@ -80,6 +80,11 @@ def _bool(flag: bool) -> str:
     return names.FLAG_TRUE if flag else names.FLAG_FALSE
 
 
+#: Wall time (s) after start during which the driver listens for a namesake on its ~/status:
+#: discovery and a latched sample take well under it on localhost.
+NAMESAKE_WINDOW = 10.0
+
+
 def started_before(other: str, mine: str) -> bool:
     """Did the driver process ``other`` (a ``~/status`` ``instance``: '<start ns> <pid>@<host>')
     start before ``mine``? Equal or unreadable instances: False (no namesake to yield to)."""
@@ -98,6 +103,26 @@ def namesake_reason(other: str, mine: str, fqn: str) -> str | None:
             f'{other.split(maxsplit=1)[-1]}, started before this one): the commands, services '
             'and parameters meant for one would reach either; stop it, or start this driver in '
             'a namespace of its own (--ros-args -r __ns:=/robot2)')
+
+
+def listen_for_namesake(node: DriverNode) -> None:
+    """Another node of this name on this domain publishes on ~/status too: the latched status
+    of a live one reaches this one within discovery (a killed one's cannot: its writer is gone),
+    and the later process stops (FATAL, exit 1). Listened to for ``NAMESAKE_WINDOW`` s after
+    start only: afterwards every status of its own would cost the loop a callback under its
+    lock."""
+    def on_status(msg: DiagnosticStatus) -> None:
+        reason = namesake_reason(conversions.diagnostic_values(msg).get(
+            names.DRIVER_KEY_INSTANCE, ''), node.instance, node.get_fully_qualified_name())
+        if reason:
+            raise StartupError(reason)
+
+    def end() -> None:
+        node.destroy_timer(timer)
+        node.destroy_subscription(sub)
+    sub = qos.subscription(node, DiagnosticStatus, names.DRIVER_STATUS, on_status,
+                           qos.LATCHED_EVERY_WRITER)
+    timer = node.create_timer(NAMESAKE_WINDOW, end)
 
 
 class DriverNode(Node):
@@ -194,10 +219,7 @@ class DriverNode(Node):
         self.pub_pose = qos.publisher(self, PoseStamped, names.CORRECTED_POSE, qos.STATE)
         self.pub_status = qos.publisher(self, DiagnosticStatus, names.DRIVER_STATUS,
                                         qos.LATCHED)
-        # another node of this name on this domain publishes here too: the latched status of a
-        # live one reaches this one within discovery (a killed one's cannot: its writer is gone)
-        qos.subscription(self, DiagnosticStatus, names.DRIVER_STATUS, self._on_namesake,
-                         qos.LATCHED_EVERY_WRITER)
+        listen_for_namesake(self)
         self.pub_diag = qos.publisher(self, DiagnosticArray, names.DIAGNOSTICS, qos.STATE)
         self.simulation = self.hardware.simulation
         if self.simulation is not None:
@@ -474,13 +496,6 @@ class DriverNode(Node):
         return response
 
     # -- status ----------------------------------------------------------------------------
-    def _on_namesake(self, msg: DiagnosticStatus) -> None:
-        """A ~/status of another process of this name: the later one stops (FATAL, exit 1)."""
-        reason = namesake_reason(conversions.diagnostic_values(msg).get(
-            names.DRIVER_KEY_INSTANCE, ''), self.instance, self.get_fully_qualified_name())
-        if reason:
-            raise StartupError(reason)
-
     def _publish_loop_diagnostics(self) -> None:
         """Control-loop health on /diagnostics (1 Hz): lets a subscriber count what it lost.
 
