@@ -315,10 +315,6 @@ class FakeRig:
         if fault is not None:
             raise fault
 
-    def confirm_no_break(self) -> None:
-        self._check()
-        self.check_faults('the end of the measurements')
-
     def set_geometry(self, values) -> str | None:
         self.event('set_geometry')
         if self.calls.get('refuse_geometry'):
